@@ -65,7 +65,14 @@ def sample_model(q: float, size: float, schedule, seepage_force=False, comm=MPI.
 
 
 class SampleGauges:
-    """Axial and radial strain (compression positive) and conductivity of the sample, as a lab reads them."""
+    """What the lab reads, from the FE fields: eroded dry mass, conductivity, axial and radial
+    strain (compression positive).
+
+    The faceted mesh is a little smaller than the sample (96 % of its volume at size 0.025 m), so
+    the FE sample's integrals are scaled to the real 100 x 100 mm sample: the eroded mass by
+    V_sample / V_mesh, the conductivity by the mesh's own top area. The strains are ratios and
+    need no scaling.
+    """
 
     def __init__(self, model):
         domain, u = model.domain, model.mechanics.u
@@ -75,27 +82,31 @@ class SampleGauges:
         top, lateral = ds(domain.facet_id("top")), ds(domain.facet_id("lateral"))
         self.comm = domain.comm
         self.settlement = dolfinx.fem.form(-u[2] * top)
-        self.expansion = dolfinx.fem.form((u[0] * x[0] + u[1] * x[1]) / r * lateral)
+        # u.x / r^2 is the radial strain of a homogeneous deformation at any point of the mantle,
+        # also on the chords of the faceted mesh (u.x / r / R would read 2 % low there)
+        self.expansion = dolfinx.fem.form((u[0] * x[0] + u[1] * x[1]) / r**2 * lateral)
         self.area_top = self._integral(dolfinx.fem.form(1.0 * top))
         self.area_lateral = self._integral(dolfinx.fem.form(1.0 * lateral))
+        mesh_volume = self._integral(dolfinx.fem.form(1.0 * ufl.dx(domain=domain.mesh)))
+        self.volume_scale = (math.pi * DIAMETER**2 / 4 * HEIGHT) / mesh_volume
 
     def _integral(self, form):
         return self.comm.allreduce(dolfinx.fem.assemble_scalar(form), op=MPI.SUM)
 
     def read(self, model, gradient):
-        axial = self._integral(self.settlement) / self.area_top / HEIGHT
-        radial = -self._integral(self.expansion) / self.area_lateral / (DIAMETER / 2)
-        area = math.pi * DIAMETER**2 / 4
+        """(eroded dry mass [kg], conductivity [m/s], axial strain, radial strain)."""
+        eroded = (model.initial_fines - model.fines_in_skeleton()) * model.pset.physical.rho_s * self.volume_scale
         discharge = model.discharge["top"] if model.discharge else 0.0
-        conductivity = discharge / (area * gradient) if gradient > 0 else math.nan
-        return axial, radial, conductivity
+        conductivity = discharge / (self.area_top * gradient) if gradient > 0 else math.nan
+        axial = self._integral(self.settlement) / self.area_top / HEIGHT
+        radial = -self._integral(self.expansion) / self.area_lateral
+        return eroded, conductivity, axial, radial
 
 
 def run_sample(q, size, minutes, out, seepage_force=False, write_fields=True, verbose=True):
     schedule = staged_gradient_schedule(minutes * 60.0)
     model = sample_model(q, size, schedule, seepage_force)
     gauges = SampleGauges(model)
-    rho_s = model.pset.physical.rho_s
     rows = []
     xdmf = XdmfSeries(model, Path(out) / f"fields_q{q / 1e3:g}.xdmf") if write_fields else None
     csv = IntegralsCsv(Path(out) / f"integrals_q{q / 1e3:g}.csv", model.domain.comm)
@@ -103,8 +114,7 @@ def run_sample(q, size, minutes, out, seepage_force=False, write_fields=True, ve
 
     def on_step(m, report):
         row = csv.append(m, report)
-        axial, radial, K = gauges.read(m, schedule(m.t))
-        eroded = (m.initial_fines - m.fines_in_skeleton()) * rho_s
+        eroded, K, axial, radial = gauges.read(m, schedule(m.t))
         rows.append((m.t, eroded, K, axial, radial, report.stagger_iterations, report.stagger_residual))
         if xdmf is not None and abs(m.t / 600.0 - round(m.t / 600.0)) < 1e-9:
             xdmf.write(m.t)

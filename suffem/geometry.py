@@ -42,11 +42,21 @@ def _positive(**values):
 
 
 def build_cylinder(gmsh, height: float, diameter: float, size: float) -> dict:
-    """A vertical cylinder on z = 0 with groups bottom, top, lateral and the volume 'sample'."""
+    """A vertical cylinder on z = 0 with groups bottom, top, lateral and the volume 'sample'.
+
+    The disk is meshed with triangles of ``size`` and extruded in layers of about ``size``
+    into tetrahedra. Why extruded: every lateral facet is then vertical, so a cell pressure
+    on the faceted mantle pushes only horizontally and the homogeneous triaxial state is an
+    exact solution of the discrete problem, as it is of the real sample. A free tetrahedral
+    mesh tilts its mantle facets, and on coarse meshes the stress varies by 10 % or more.
+    """
     _positive(height=height, diameter=diameter, size=size)
     radius = diameter / 2.0
-    volume = gmsh.model.occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
+    disk = gmsh.model.occ.addDisk(0.0, 0.0, 0.0, radius, radius)
+    layers = max(1, int(round(height / size)))
+    extruded = gmsh.model.occ.extrude([(2, disk)], 0.0, 0.0, height, numElements=[layers], recombine=False)
     gmsh.model.occ.synchronize()
+    volume = next(tag for dim, tag in extruded if dim == 3)
     groups = {"bottom": [], "top": [], "lateral": []}
     for dim, tag in gmsh.model.getBoundary([(3, volume)], oriented=False):
         z = gmsh.model.occ.getCenterOfMass(dim, tag)[2]

@@ -64,7 +64,9 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..constitutive import (
+    IDENTITY,
     MaterialState,
+    bulk_modulus,
     invariants,
     plastic_shear_strain_at,
     step_moduli,
@@ -309,6 +311,10 @@ class SkeletonMechanics:
         sigma0 = self._initial_stress(initial_stress)
         self._state = self._admissible_state(sigma0, e_pts, fc_pts)
         self._eps_committed = np.zeros((self.n_points, MANDEL))
+        # the void ratio the committed elastic strain belongs to, and the strain the softer
+        # skeleton takes at constant stress when erosion raises e (Eq. 19's -p'/K^2 dK term)
+        self._e_reference = self._state.e.copy()
+        self._eps_softening = None
         self._trial = None  # (state, strain, info) of the last converged solve, until commit
         self.last_info = None  # ReturnInfo of the last return mapping
         self._scatter(self._state.sigma, None)
@@ -638,10 +644,19 @@ class SkeletonMechanics:
         """Per-cell (DG0 order) void ratio and fines content, from the next solve on.
 
         The moduli, M_p and M_pt of a step are frozen at its start from (e, p', fc) of the
-        committed state, so this changes the next step, not the current one.
+        committed state with this e and fc. Erosion that raises e also softens the elastic
+        skeleton: at constant stress its elastic volumetric strain p'/K grows by
+        p' (1/K(e_ref) - 1/K(e)) (the -p'/K^2 dK term of Eq. 19), e_ref being the void ratio of
+        the committed strain. That strain enters the next solves as an eigenstrain, so the
+        trial stress relaxes and equilibrium takes it back as a compaction. The deviatoric
+        counterpart (q/3G with G(e)) is left out, as in Eqs. 18-19.
         """
         e_pts, fc_pts = self._per_point("e", e_cell), self._per_point("fc", fc_cell)
         self._check_e_fc(e_pts, fc_pts)
+        p = invariants(self._state.sigma)[0]
+        compliance_change = 1.0 / bulk_modulus(e_pts, p, self.par) - 1.0 / bulk_modulus(self._e_reference, p, self.par)
+        d_eps_v = -p * compliance_change  # tension positive: a compaction when K falls
+        self._eps_softening = (d_eps_v / 3.0)[:, None] * IDENTITY
         self._state = self._state._replace(e=e_pts, fc=fc_pts)
         self._trial = None
 
@@ -747,7 +762,11 @@ class SkeletonMechanics:
         self._eps_trial = self._strain()
         sec["strain"] += time.perf_counter() - tic
         tic = time.perf_counter()
-        state, tangent, info = stress_update(self._state, self._eps_trial - self._eps_committed, self.par)
+        d_eps = self._eps_trial - self._eps_committed
+        mechanical = d_eps if self._eps_softening is None else d_eps - self._eps_softening
+        state, tangent, info = stress_update(self._state, mechanical, self.par)
+        # e follows the whole volumetric strain, the softening part included (Eq. 20)
+        state = state._replace(e=self._state.e + (1.0 + self._state.e) * (d_eps[:, 0] + d_eps[:, 1] + d_eps[:, 2]))
         sec["return_mapping"] += time.perf_counter() - tic
         self.last_info = info
         n_failed = self.comm.allreduce(int(np.count_nonzero(info.failed[: self.n_owned_points])), op=MPI.SUM)
@@ -779,6 +798,8 @@ class SkeletonMechanics:
                                "(or e and fc changed since)")
         state, eps, _ = self._trial
         self._state, self._eps_committed = state, eps
+        self._e_reference = state.e.copy()
+        self._eps_softening = None
         self._u_committed = self.u.x.array.copy()
         self._trial = None
 
@@ -809,16 +830,24 @@ class SkeletonMechanics:
         out[self._dg0] = cell_values
         return out
 
+    def _latest(self):
+        """(state, strain) of the last converged solve, else the committed ones."""
+        if self._trial is not None:
+            return self._trial[0], self._trial[1]
+        return self._state, self._eps_committed
+
     def cell_invariants(self):
-        """(p', q) per cell [Pa], DG0 order: invariants of the cell-mean committed stress."""
-        p, q, _ = invariants(self._cell_mean(self._state.sigma))
+        """(p', q) per cell [Pa], DG0 order: invariants of the cell-mean stress of the last
+        converged solve (the committed stress after commit, restore or a failed solve)."""
+        p, q, _ = invariants(self._cell_mean(self._latest()[0].sigma))
         return self._to_dg0(p), self._to_dg0(q)
 
     def cell_volumetric_strain(self) -> np.ndarray:
-        """tr(eps) per cell (tension positive, cell mean of the committed strain), DG0 order [-]."""
-        eps = self._cell_mean(self._eps_committed)
+        """tr(eps) per cell (tension positive, cell mean, from u = 0) of the last converged
+        solve, else the committed one; DG0 order [-]."""
+        eps = self._cell_mean(self._latest()[1])
         return self._to_dg0(eps[:, 0] + eps[:, 1] + eps[:, 2])
 
     def cell_void_ratio(self) -> np.ndarray:
-        """Cell mean of the committed void ratio, DG0 order [-]."""
-        return self._to_dg0(self._cell_mean(self._state.e))
+        """Cell mean of the void ratio of the last converged solve, else the committed one; DG0 order [-]."""
+        return self._to_dg0(self._cell_mean(self._latest()[0].e))

@@ -96,7 +96,8 @@ def test_elastic_patch_gives_the_analytic_strain(par, initial):
     Isotropic: 50 kPa, then +2 kPa all round (q stays 0, f = 0 is not exceeded). Anisotropic:
     (50, 50, 80) kPa, whose eps_d^p starts on the yield surface of eta = 0.5, then the axial
     pressure drops by 2 kPa and the lateral ones rise by 1 and 0.5 kPa: eta falls, elastic.
-    A second step after set_void_ratio_and_fines uses the moduli of the new e.
+    A second step after set_void_ratio_and_fines uses the moduli of the new e and adds the
+    elastic softening of Eq. 19 at constant stress, -p' (1/K(e) - 1/K(e_ref)) / 3 on each axis.
     """
     domain = box6(2)
     p0 = np.array([50e3, 50e3, 50e3 if initial == "isotropic" else 80e3])
@@ -108,15 +109,20 @@ def test_elastic_patch_gives_the_analytic_strain(par, initial):
     X = model.V.tabulate_dof_coordinates()
     sigma_n = sigma0
     for step, e_cell in ((1, 0.53), (2, 0.60)):
+        e_ref, p_n = model.stress_state.e[0], c.invariants(model.stress_state.sigma)[0][0]
         model.set_void_ratio_and_fines(np.full(model.n_cells, e_cell), np.full(model.n_cells, FC))
         K, G = c.step_moduli(model.stress_state, par)[:2]
+        softening = -p_n * (1.0 / c.bulk_modulus(e_cell, p_n, par) - 1.0 / c.bulk_modulus(e_ref, p_n, par))
         model.set_time(step)
         report = model.solve()
-        assert report.converged and report.iterations == 1
+        # step 2: at u of the committed state the softening relaxes the trial stress, and where
+        # eta > 0 that first iterate is plastic; the solution is elastic, so the second is exact
+        assert report.converged and report.iterations == (1 if step == 1 or initial == "isotropic" else 2)
         assert not model.last_info.plastic.any() and not model.last_info.failed.any()
         # analytic homogeneous strain of the step, then u = eps . x (rollers at x = y = z = 0)
         d_sigma = np.concatenate([-dp, np.zeros(3)])
-        d_eps = c.trace(d_sigma) / (9.0 * K[0]) * c.IDENTITY + c.deviator(d_sigma) / (2.0 * G[0])
+        d_eps = ((c.trace(d_sigma) / (9.0 * K[0]) + softening / 3.0) * c.IDENTITY
+                 + c.deviator(d_sigma) / (2.0 * G[0]))
         eps_total = model.strain[0] + d_eps  # the committed strain is homogeneous
         u_exact = X * eps_total[:3]
         u = model.u.x.array.reshape(-1, 3)
