@@ -49,7 +49,7 @@ from ..parameters import ParameterSet
 from ..strength import erosion_peak_ratio
 from . import compat
 from .domain import Domain
-from .flow import DarcyFlow, FlowBC, FluidProperties
+from .flow import DarcyFlow, FlowBC, FluidProperties, UnconfinedSeepage
 from .transport import FinesTransport
 
 
@@ -74,6 +74,16 @@ class CouplingOptions:
     stagger: bool = True  # mechanics on: iterate flow-erosion and mechanics to stagger_tol
     stagger_tol: float = 1e-6  # on the change of p'/max p', eta and the volumetric strain
     max_stagger_iterations: int = 15
+    unconfined: UnconfinedSeepage | None = None  # free surface: k_r(h_p), erosion only where saturated
+
+
+@dataclass
+class Material:
+    """The soil of one zone (a cell group of the mesh): a parameter set, and whether its
+    fines erode (a filter or a shell of clean gravel: erodible = False)."""
+
+    pset: ParameterSet
+    erodible: bool = True
 
 
 @dataclass
@@ -127,21 +137,33 @@ class SuffusionModel:
 
     def __init__(self, domain: Domain, pset: ParameterSet, bcs: list[FlowBC], stress,
                  options: CouplingOptions | None = None, e0=None, fc0=None, erosion_law=None,
-                 water_source=None, fines_source=None, c_in=0.0, mechanics: MechanicsSetup | None = None):
-        self.domain, self.pset = domain, pset
+                 water_source=None, fines_source=None, c_in=0.0, mechanics: MechanicsSetup | None = None,
+                 materials: dict | None = None):
+        """materials: {cell-group name: Material or ParameterSet} for a zoned domain (then
+        ``pset`` may be None; the fluid, rho_s and g must agree between zones); without it the
+        whole domain is ``pset``. Per-cell defaults of e0 and fc0 come from each zone's set."""
+        self.domain = domain
         self.options = opt = options or CouplingOptions()
-        self.law = erosion_law or make_erosion_law(pset)
         mesh = domain.mesh
-        phys = pset.physical
         self.V0 = compat.function_space(mesh, "DG", 0)
         self.Vq = compat.function_space(mesh, "DG", 0, (domain.gdim,))
         self.n_local = compat.num_local_cells(mesh)
         self.n_owned = self.V0.dofmap.index_map.size_local
         self.cell_volume = domain.cell_volumes(self.V0)
+        self.zones = self._zones(pset, materials, erosion_law)
+        self.pset = pset = self.zones[0][1].pset
+        self.law = self.zones[0][2]
+        phys = pset.physical
+
+        def zone_values(value_of):
+            out = np.empty(self.n_local)
+            for cells, material, _ in self.zones:
+                out[cells] = value_of(material.pset)
+            return out
 
         # initial state per cell: void ratio and fines content (scalars or arrays)
-        e0 = _per_cell("initial e0", phys.e0 if e0 is None else e0, self.n_local)
-        fc0 = _per_cell("initial fc0", phys.fc0 if fc0 is None else fc0, self.n_local)
+        e0 = _per_cell("initial e0", zone_values(lambda s: s.physical.e0) if e0 is None else e0, self.n_local)
+        fc0 = _per_cell("initial fc0", zone_values(lambda s: s.physical.fc0) if fc0 is None else fc0, self.n_local)
         if np.any(~np.isfinite(e0)) or np.any(e0 <= 0):
             raise SuffemInputError("initial e0: must be finite and > 0 in every cell")
         if np.any(~np.isfinite(fc0)) or np.any((fc0 <= 0) | (fc0 >= 1)):
@@ -192,15 +214,23 @@ class SuffusionModel:
             self.transport = None
             c = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
         self.c = c
+        k0, phi_ref = phys.intrinsic_permeability, phys.phi0
+        if len(self.zones) > 1:  # one value per cell
+            k0 = dg0("intrinsic_permeability", zone_values(lambda s: s.physical.intrinsic_permeability))
+            phi_ref = dg0("reference_porosity", zone_values(lambda s: s.physical.phi0))
         fluid = FluidProperties(
-            rho_f=phys.rho_f, rho_s=phys.rho_s, nu_k=phys.nu_k, k0=phys.intrinsic_permeability,
-            phi_ref=phys.phi0, gravity=phys.gravity if opt.gravity else 0.0, storage=opt.storage)
+            rho_f=phys.rho_f, rho_s=phys.rho_s, nu_k=phys.nu_k, k0=k0,
+            phi_ref=phi_ref, gravity=phys.gravity if opt.gravity else 0.0, storage=opt.storage)
         if mechanics is not None:
             water_source = self.skeleton_source if water_source is None else water_source + self.skeleton_source
         self.flow = DarcyFlow(domain, fluid, self.phi, c, bcs, degree=opt.pressure_degree,
-                              source=water_source, solver=opt.flow_solver)
+                              source=water_source, solver=opt.flow_solver, unconfined=opt.unconfined)
         self.mechanics = None
         if mechanics is not None:
+            if len(self.zones) > 1:
+                raise SuffemInputError(
+                    f"mechanics: one material only for now (got {len(self.zones)} zones); "
+                    "run the zoned scene without mechanics")
             from .mechanics import SkeletonMechanics
 
             self.mechanics = SkeletonMechanics(
@@ -225,6 +255,44 @@ class SuffusionModel:
         self.m_e_committed = self.m_e.x.array.copy()
         self.fc_committed = self.fc.x.array.copy()
         self.initial_fines = self.fines_in_skeleton()
+
+    def _zones(self, pset, materials, erosion_law):
+        """[(local cells in DG0 order, Material, erosion law or None)], checked against the mesh."""
+        if materials is None:
+            if pset is None:
+                raise SuffemInputError("materials: give a parameter set (pset) or materials per zone")
+            material = Material(pset)
+            return [(np.arange(self.n_local), material, erosion_law or make_erosion_law(pset))]
+        if not materials:
+            raise SuffemInputError("materials: empty; give one material per zone (cell group)")
+        names = list(materials)
+        zone = self.domain.cell_zones(self.V0, names)
+        missing = self.domain.comm.allreduce(int(np.count_nonzero(zone[: self.n_owned] < 0)))
+        if missing:
+            others = sorted(set(self.domain.cell_names) - set(names))
+            raise SuffemInputError(
+                f"materials: {missing} cells have no material; zones without one: "
+                f"{', '.join(others) or '(cells in no zone)'}; given: {', '.join(names)}")
+        zones = []
+        for k, name in enumerate(names):
+            material = materials[name]
+            if isinstance(material, ParameterSet):
+                material = Material(material)
+            if not isinstance(material, Material):
+                raise SuffemInputError(f"materials.{name}: must be a Material or a ParameterSet (got {material!r})")
+            law = None
+            if material.erodible:
+                law = erosion_law if erosion_law is not None and len(names) == 1 else make_erosion_law(material.pset)
+            zones.append((np.nonzero(zone == k)[0], material, law))
+        first = zones[0][1].pset.physical
+        for _, material, _ in zones[1:]:
+            other = material.pset.physical
+            for attr in ("rho_f", "rho_s", "nu_k", "gravity"):
+                if not math.isclose(getattr(other, attr), getattr(first, attr), rel_tol=1e-12):
+                    raise SuffemInputError(
+                        f"materials: physical.{attr} differs between zones ({getattr(first, attr)!r} in "
+                        f"{names[0]!r}, {getattr(other, attr)!r} elsewhere); one fluid and one grain density")
+        return zones
 
     # ------------------------------------------------------------ integrals
     def _sum_owned(self, values) -> float:
@@ -267,10 +335,17 @@ class SuffusionModel:
         """Cell-wise erosion over dt from the committed state, with the current |q_w|."""
         m_old = self.m_e_committed
         phi, fc = self.phi.x.array, self.fc.x.array
-        M_p = erosion_peak_ratio(self.pset, phi / (1.0 - phi), self.p_eff, fc)
-        rates = self.law.rates(self.speed.x.array, self.p_eff, self.eta, M_p, phi, fc,
-                               self.phi0, self.fc0, m_e=m_old)
-        m_new = advance_mass_loss(m_old, rates, dt)
+        m_new = m_old.copy()
+        for cells, material, law in self.zones:
+            if law is None:
+                continue  # a zone whose fines do not erode
+            e = phi[cells] / (1.0 - phi[cells])
+            M_p = erosion_peak_ratio(material.pset, e, self.p_eff[cells], fc[cells])
+            rates = law.rates(self.speed.x.array[cells], self.p_eff[cells], self.eta[cells], M_p, phi[cells],
+                              fc[cells], self.phi0[cells], self.fc0[cells], m_e=m_old[cells])
+            m_new[cells] = advance_mass_loss(m_old[cells], rates, dt)
+        if self.options.unconfined is not None:  # erosion where the soil is saturated only
+            m_new = np.where(self.flow.saturated, m_new, m_old)
         # per unit initial volume: coarse and fines solids over the current volume J
         # (J = 1 without mechanics)
         fines = self.fines0 * (1.0 - m_new)

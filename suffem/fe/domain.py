@@ -68,6 +68,27 @@ class Domain:
         """Local indices of the facets of group ``name``."""
         return self.facet_tags.find(self.facet_id(name))
 
+    def cell_id(self, name: str) -> int:
+        if name not in self.cell_names:
+            raise SuffemInputError(
+                f"zone {name!r}: the mesh has no such cell group; "
+                f"allowed: {', '.join(sorted(self.cell_names)) or '(none: the mesh names no zones)'}"
+            )
+        return self.cell_names[name]
+
+    def cell_zones(self, V0, names) -> np.ndarray:
+        """Index into ``names`` of the cell group of every local cell (owned and ghost), in the
+        DG0 space V0's dof order; -1 for a cell in none of them."""
+        ids = [self.cell_id(name) for name in names]
+        marker = dolfinx.fem.Function(V0)
+        marker.x.array[:] = -1.0
+        dofs = compat.cell_dofs(V0)[:, 0]
+        for k, tag in enumerate(ids):
+            cells = self.cell_tags.indices[self.cell_tags.values == tag]
+            marker.x.array[dofs[cells]] = k
+        marker.x.scatter_forward()  # ghosts take their owner's zone
+        return np.rint(marker.x.array).astype(int)
+
     def cell_volumes(self, V0) -> np.ndarray:
         """|K| of every local cell (owned and ghost), in the DG0 space V0's dof order [m^d]."""
         w = ufl.TestFunction(V0)

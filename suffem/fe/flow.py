@@ -7,8 +7,16 @@
 - Solved by CG with algebraic multigrid (hypre BoomerAMG where PETSc has it,
   else GAMG); the matrix is re-assembled into the same storage each solve.
 - Boundary conditions by facet-group name: prescribed pressure [Pa] or
-  hydraulic head [m] (Dirichlet), prescribed inflow flux [m/s] (Neumann),
-  and no flow everywhere else.
+  hydraulic head [m] (Dirichlet), a reservoir level [m] (the head where the face
+  lies below the level, no flow above it: a face that floods as the reservoir
+  fills), a seepage face with a tail-water level [m] (the head of the tail water
+  below it; above it p_w = 0 where water leaves and no flow where it would enter,
+  found by an active-set iteration), prescribed inflow flux [m/s] (Neumann), and
+  no flow everywhere else.
+- Unconfined seepage (``unconfined=UnconfinedSeepage(...)``): the permeability
+  falls with the pressure head above the phreatic surface (a relative
+  permeability k_r(h_p) per cell, suffem.permeability), found by a relaxed
+  Picard iteration on a fixed mesh; ``saturated`` marks the cells with h_p >= 0.
 - Discharge through each group is the consistent (residual) flux, so that the
   water balance of the discrete solution closes to solver tolerance.
 """
@@ -31,7 +39,9 @@ from . import compat
 from .domain import Domain
 from .petsc_support import has_hypre
 
-BC_KINDS = ("pressure", "head", "flux")
+BC_KINDS = ("pressure", "head", "reservoir", "seepage", "flux")
+DIRICHLET_KINDS = ("pressure", "head", "reservoir", "seepage")
+RELATIVE_PERMEABILITY_LAWS = ("residual", "van-genuchten")
 STANDARD_GRAVITY = 9.81  # [m/s2], turns pressure into head when the scene has no gravity
 
 
@@ -39,8 +49,9 @@ STANDARD_GRAVITY = 9.81  # [m/s2], turns pressure into head when the scene has n
 class FlowBC:
     """One boundary condition: ``kind`` in BC_KINDS on facet group ``boundary``.
 
-    ``value`` is a float or a callable of time t [s] (a schedule): pressure [Pa],
-    head [m] or inflow flux [m/s] (positive into the domain).
+    ``value`` is a float or a callable of time t [s] (a schedule): pressure [Pa], head [m],
+    reservoir or tail-water level [m] (reservoir, seepage) or inflow flux [m/s] (positive
+    into the domain).
     """
 
     boundary: str
@@ -52,6 +63,46 @@ class FlowBC:
 
 
 @dataclass
+class UnconfinedSeepage:
+    """Variable-permeability treatment of a free (phreatic) surface on a fixed mesh.
+
+    law "residual": k_r = 1 for h_p >= 0 falling log-linearly to ``k_residual`` over
+    ``transition`` [m] of suction; "van-genuchten": Mualem-van Genuchten with ``alpha`` [1/m]
+    and ``n``, floored at ``k_residual``. The Picard iteration relaxes log k_r by
+    ``relaxation`` and stops when the pressure changes by less than ``tolerance`` relative to
+    max |p_w| (at most ``max_iterations``; not converging is an error, never a NaN).
+    """
+
+    law: str = "residual"
+    k_residual: float = 1e-3
+    transition: float = 0.1  # [m]
+    alpha: float = 1.0  # [1/m]
+    n: float = 2.0
+    relaxation: float = 0.5
+    tolerance: float = 1e-8
+    max_iterations: int = 200
+
+    def validate(self) -> None:
+        if self.law not in RELATIVE_PERMEABILITY_LAWS:
+            raise SuffemInputError(f"unconfined.law: {self.law!r} unknown; allowed: "
+                                   f"{', '.join(RELATIVE_PERMEABILITY_LAWS)}")
+        checks = [("k_residual", 0.0 < self.k_residual <= 1.0, "in (0, 1]"),
+                  ("transition", self.transition > 0.0, "> 0 m"), ("alpha", self.alpha > 0.0, "> 0 1/m"),
+                  ("n", self.n > 1.0, "> 1"), ("relaxation", 0.0 < self.relaxation <= 1.0, "in (0, 1]"),
+                  ("tolerance", self.tolerance > 0.0, "> 0"), ("max_iterations", self.max_iterations >= 1, ">= 1")]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise SuffemInputError(f"unconfined.{name}: must be {allowed} (got {getattr(self, name)!r})")
+
+    def relative_permeability(self, pressure_head):
+        from ..permeability import residual_relative_permeability, van_genuchten_mualem_relative_permeability
+
+        if self.law == "residual":
+            return residual_relative_permeability(pressure_head, self.k_residual, self.transition)
+        return van_genuchten_mualem_relative_permeability(pressure_head, self.alpha, self.n, self.k_residual)
+
+
+@dataclass
 class FluidProperties:
     rho_f: float  # [kg/m3]
     rho_s: float  # [kg/m3]
@@ -60,13 +111,15 @@ class FluidProperties:
     phi_ref: float  # porosity at which k = k0
     gravity: float = 9.81  # [m/s2]; 0 switches gravity off
     storage: float = 0.0  # specific storage S [1/Pa]; 0 is the quasi-static Eq. 7
+    # k0 and phi_ref may also be DG0 Functions: one value per cell (zones of several materials)
 
 
 class DarcyFlow:
     """The pressure problem on ``domain`` for given porosity and concentration Functions."""
 
     def __init__(self, domain: Domain, fluid: FluidProperties, phi, c, bcs: list[FlowBC],
-                 degree: int = 1, source=None, solver: str = "amg", rtol: float = 1e-12):
+                 degree: int = 1, source=None, solver: str = "amg", rtol: float = 1e-12,
+                 unconfined: UnconfinedSeepage | None = None):
         if int(degree) != degree or degree < 1:
             raise SuffemInputError(f"flow.pressure_degree: must be an integer >= 1 (got {degree!r})")
         seen = set()
@@ -87,11 +140,13 @@ class DarcyFlow:
                     f"returning one (got {bc.value!r})") from None
             if not np.isfinite(value):
                 raise SuffemInputError(f"flow boundary {bc.boundary!r}: value must be finite (got {value!r})")
-        if not any(bc.kind in ("pressure", "head") for bc in bcs) and fluid.storage == 0.0:
+        if not any(bc.kind in DIRICHLET_KINDS for bc in bcs) and fluid.storage == 0.0:
             raise SuffemInputError(
-                "flow boundaries: at least one 'pressure' or 'head' condition is needed "
+                "flow boundaries: at least one 'pressure', 'head', 'reservoir' or 'seepage' condition is needed "
                 "to fix the pressure (or a storage term)"
             )
+        if unconfined is not None:
+            unconfined.validate()
         self.domain, self.fluid, self.bcs = domain, fluid, bcs
         mesh = domain.mesh
         self.V = compat.function_space(mesh, "P", degree)
@@ -102,8 +157,22 @@ class DarcyFlow:
         ops = ufl_ops()
         self.rho_bar = suspension_density(c, fluid.rho_s, fluid.rho_f)
         self.permeability = fluid.k0 * kozeny_carman_factor(phi, fluid.phi_ref, ops)
-        self.mobility = self.permeability / (fluid.nu_k * self.rho_bar)
-        self.g_vec = domain.gravity_vector(fluid.gravity)
+        self.unconfined = unconfined
+        self.V0 = compat.function_space(mesh, "DG", 0)
+        self.saturated = np.ones(compat.num_local_cells(mesh), dtype=bool)  # cells with h_p >= 0
+        self.picard_iterations = 0
+        if unconfined is not None:
+            self.k_r = dolfinx.fem.Function(self.V0, name="relative_permeability")
+            self.k_r.x.array[:] = 1.0
+            self._cell_pressure = dolfinx.fem.Function(self.V0)
+            self._cell_pressure_expr = compat.expression(self.p, self.V0)
+            self.mobility = self.k_r * self.permeability / (fluid.nu_k * self.rho_bar)
+        else:
+            self.mobility = self.permeability / (fluid.nu_k * self.rho_bar)
+        # a Constant, not a literal: with gravity off a literal zero would make the load form empty
+        g_values = np.zeros(domain.gdim, dtype=PETSc.ScalarType)
+        g_values[-1] = -fluid.gravity
+        self.g_vec = dolfinx.fem.Constant(mesh, g_values)
         self.flux = -self.mobility * (ufl.grad(self.p) - self.rho_bar * self.g_vec)
 
         u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
@@ -136,6 +205,7 @@ class DarcyFlow:
         self.residual = dolfinx.fem.form(residual)
         self._fixed_dofs = []  # local dofs with a prescribed pressure, per condition
         self._dirichlet = self._build_dirichlet()
+        self._time, self._seepage_start = 0.0, True
         self.A = dolfinx.fem.petsc.create_matrix(self.a)
         self.b = dolfinx.fem.petsc.create_vector(self.L)
         self.ksp = self._make_solver(solver, rtol)
@@ -144,16 +214,61 @@ class DarcyFlow:
 
     # ------------------------------------------------------------ set-up
     def _build_dirichlet(self):
+        """[bc, value Function, DirichletBC, all dofs of the group]; a reservoir's DirichletBC
+        holds only the dofs below its level and is rebuilt when that set changes."""
         out = []
         fdim = self.domain.tdim - 1
+        self._dof_elevation = self.V.tabulate_dof_coordinates()[:, self.domain.gdim - 1]
         for bc in self.bcs:
-            if bc.kind not in ("pressure", "head"):
+            if bc.kind not in DIRICHLET_KINDS:
                 continue
             dofs = dolfinx.fem.locate_dofs_topological(self.V, fdim, self.domain.facets(bc.boundary))
             value = dolfinx.fem.Function(self.V)
-            out.append((bc, value, dolfinx.fem.dirichletbc(value, dofs)))
+            out.append([bc, value, dolfinx.fem.dirichletbc(value, dofs), dofs])
             self._fixed_dofs.append(dofs)
         return out
+
+    def _flooded(self, dofs, level: float) -> np.ndarray:
+        """The dofs of a reservoir face below the water level (a face above it is dry: no flow)."""
+        if self.fluid.gravity <= 0.0:
+            return dofs
+        return dofs[self._dof_elevation[dofs] <= level]
+
+    def _set_active(self, k: int, active: np.ndarray) -> None:
+        bc, value, _, _ = self._dirichlet[k]
+        self._fixed_dofs[k] = active
+        self._dirichlet[k][2] = dolfinx.fem.dirichletbc(value, active)
+
+    def _update_seepage_faces(self) -> bool:
+        """One active-set pass on the seepage faces; True when some face changed its set.
+
+        Above the tail water a dof is held at p_w = 0 while water leaves through it (the
+        consistent nodal outflow -R_i >= 0) and released where water would enter; a released
+        dof whose pressure rises above 0 is held again.
+        """
+        faces = [k for k, entry in enumerate(self._dirichlet) if entry[0].kind == "seepage"]
+        if not faces:
+            return False
+        vec = dolfinx.fem.petsc.assemble_vector(self.residual)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        vec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with vec.localForm() as local:
+            outflow = -local.array.copy()
+        vec.destroy()
+        scale = self.domain.comm.allreduce(float(np.max(np.abs(outflow), initial=0.0)), op=_mpi_max())
+        changed = False
+        for k in faces:
+            bc, _, _, dofs = self._dirichlet[k]
+            level = bc.at(self._time)
+            flooded = self._flooded(dofs, level)
+            above = np.setdiff1d(dofs, flooded)
+            held = np.isin(above, self._fixed_dofs[k])
+            keep = np.where(held, outflow[above] >= -1e-10 * scale, self.p.x.array[above] > 0.0)
+            active = np.union1d(flooded, above[keep]).astype(np.int32)
+            if active.size != self._fixed_dofs[k].size or np.any(active != np.sort(self._fixed_dofs[k])):
+                changed = True
+                self._set_active(k, active)
+        return bool(self.domain.comm.allreduce(changed, op=_mpi_lor()))
 
     def _make_solver(self, solver: str, rtol: float):
         ksp = PETSc.KSP().create(self.domain.comm)
@@ -184,7 +299,7 @@ class DarcyFlow:
         fdim = self.domain.tdim - 1
         taken = np.zeros(0, dtype=np.int32)
         indicators = {}
-        rank = {bc.boundary: (0 if bc.kind in ("pressure", "head") else 1) for bc in self.bcs}
+        rank = {bc.boundary: (0 if bc.kind in DIRICHLET_KINDS else 1) for bc in self.bcs}
         for name in sorted(self.domain.facet_names, key=lambda n: rank.get(n, 2)):
             dofs = dolfinx.fem.locate_dofs_topological(self.V, fdim, self.domain.facets(name))
             dofs = np.setdiff1d(dofs, taken)
@@ -206,19 +321,76 @@ class DarcyFlow:
 
     def set_time(self, t: float) -> None:
         """Evaluate the boundary values at time t [s]."""
-        for bc, value, _ in self._dirichlet:
+        self._time = float(t)
+        for k, (bc, value, _, dofs) in enumerate(self._dirichlet):
             level = bc.at(t)
             if bc.kind == "pressure":
                 value.x.array[:] = level
-            else:  # head: p = rho_f g (h - z)
-                expr = self.fluid.rho_f * self.head_gravity * (level - self.elevation_head())
-                value.interpolate(compat.expression(expr, self.V))
+                continue
+            # head or reservoir level: p = rho_f g (h - z)
+            value.x.array[:] = self.fluid.rho_f * self.head_gravity * (
+                level - (self._dof_elevation if self.fluid.gravity > 0.0 else 0.0))
+            if bc.kind == "reservoir":
+                self._set_active(k, self._flooded(dofs, level))
+            elif bc.kind == "seepage":
+                # p_w = 0 on the face above the tail water (rho_f g (level - z) there is negative)
+                value.x.array[dofs] = np.maximum(value.x.array[dofs], 0.0)
+                if self._seepage_start:  # first call: the whole face held, then the active set
+                    self._set_active(k, dofs)
+                else:
+                    self._set_active(k, np.union1d(self._flooded(dofs, level),
+                                                   self._fixed_dofs[k]).astype(np.int32))
+        self._seepage_start = False
         for name, const in self.flux_constants.items():
             const.value = next(bc.at(t) for bc in self.bcs if bc.boundary == name and bc.kind == "flux")
 
     def solve(self) -> int:
-        """Assemble and solve for p_w with the current phi, c; returns the Krylov iterations."""
-        bcs = [bc for _, _, bc in self._dirichlet]
+        """Solve for p_w with the current phi, c; returns the Krylov iterations.
+
+        Unconfined: a Picard iteration on k_r(h_p) per cell, relaxed in log k_r, from the last
+        solve's k_r; ``picard_iterations`` holds its count.
+        """
+        seepage = any(bc.kind == "seepage" for bc in self.bcs)
+        if self.unconfined is None and not seepage:
+            return self._solve_linear()
+        opt = self.unconfined or UnconfinedSeepage()
+        rho_g = self.fluid.rho_f * self.head_gravity
+        krylov = 0
+        previous = self.p.x.array.copy()
+        for iteration in range(1, opt.max_iterations + 1):
+            krylov += self._solve_linear()
+            kr_change = 0.0
+            if self.unconfined is not None:
+                self._cell_pressure.interpolate(self._cell_pressure_expr)
+                head = self._cell_pressure.x.array / rho_g
+                target = np.log(opt.relative_permeability(head))
+                log_kr = np.log(self.k_r.x.array)
+                self.k_r.x.array[:] = np.exp(log_kr + opt.relaxation * (target - log_kr))
+                kr_change = np.max(np.abs(target - log_kr), initial=0.0)
+            faces_changed = self._update_seepage_faces()
+            local = np.array([np.max(np.abs(self.p.x.array - previous), initial=0.0),
+                              np.max(np.abs(self.p.x.array), initial=0.0), kr_change])
+            change = self.domain.comm.allreduce(local, op=_mpi_max())
+            previous = self.p.x.array.copy()
+            if faces_changed:
+                continue
+            if self.unconfined is None:  # the pressure problem is linear once the set holds
+                break
+            if iteration > 1 and change[2] < 1e-3 and change[0] <= opt.tolerance * max(change[1], 1.0):
+                break
+        else:
+            raise RuntimeError(
+                f"unconfined seepage: the Picard iteration did not converge in {opt.max_iterations} iterations "
+                f"(pressure change {change[0] / max(change[1], 1.0):.2e}); lower unconfined.relaxation or "
+                f"widen unconfined.transition")
+        self.picard_iterations = iteration
+        if self.unconfined is not None:
+            self.saturated = head >= 0.0
+        return krylov
+
+    def _solve_linear(self) -> int:
+        """Assemble and solve the linear pressure problem with the current coefficients."""
+        bcs = [bc for _, _, bc, _ in self._dirichlet]
         tic = time.perf_counter()
         self.A.zeroEntries()
         dolfinx.fem.petsc.assemble_matrix(self.A, self.a, bcs=bcs)
@@ -287,3 +459,15 @@ def _mpi_sum():
     from mpi4py import MPI
 
     return MPI.SUM
+
+
+def _mpi_max():
+    from mpi4py import MPI
+
+    return MPI.MAX
+
+
+def _mpi_lor():
+    from mpi4py import MPI
+
+    return MPI.LOR

@@ -58,7 +58,7 @@ def test_the_good_input_is_accepted(domain, pset):
 @pytest.mark.parametrize("build", ["flow", "model"])
 def test_unknown_flow_bc_kind(domain, pset, build):
     bcs = [FlowBC("left", "dirichlet", 2.0), FlowBC("top", "head", 0.5)]
-    match = r"flow boundary 'left': kind 'dirichlet' unknown; allowed: pressure, head, flux"
+    match = r"flow boundary 'left': kind 'dirichlet' unknown; allowed: pressure, head, reservoir, seepage, flux"
     with pytest.raises(SuffemInputError, match=match):
         DarcyFlow(domain, fluid(), 0.35, 0.0, bcs) if build == "flow" else model(domain, pset, bcs)
 
@@ -73,7 +73,7 @@ def test_facet_group_the_mesh_lacks(domain, pset, build):
 
 @pytest.mark.parametrize("bcs", [[], [FlowBC("left", "flux", 1e-5)]], ids=["none", "flux only"])
 def test_no_pressure_or_head_bc(domain, pset, bcs):
-    match = r"flow boundaries: at least one 'pressure' or 'head' condition is needed"
+    match = r"flow boundaries: at least one 'pressure', 'head', 'reservoir' or 'seepage' condition is needed"
     with pytest.raises(SuffemInputError, match=match):
         DarcyFlow(domain, fluid(), 0.35, 0.0, bcs)
     with pytest.raises(SuffemInputError, match=match):
