@@ -7,6 +7,7 @@ Every input is checked before any computation; errors name the field at fault.
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 from pathlib import Path
 
@@ -85,6 +86,80 @@ def _add_calibrate(sub) -> None:
     parser.set_defaults(handler=calibration.run_from_args)
 
 
+# ---------------------------------------------------------------- mesh
+def _add_mesh(sub) -> None:
+    """``suffem mesh NAME --out FILE [options]``: one sub-parser per generator of
+    :mod:`suffem.geometry`, its options made from the generator's parameters."""
+    from . import geometry
+
+    parser = sub.add_parser("mesh", help="write a gmsh mesh (.msh) of a built-in geometry (dam, tunnel, ...)",
+                            description="Write a mesh with named physical groups: suffem mesh NAME --out FILE "
+                                        "[options]; suffem mesh NAME --help lists the options. "
+                                        "'suffem mesh list' lists the generators, 'suffem mesh info FILE' "
+                                        "describes a .msh file (yours too).")
+    kinds = parser.add_subparsers(dest="generator", metavar="NAME")
+    kinds.add_parser("list", help="list the generators").set_defaults(handler=_mesh_list)
+    p = kinds.add_parser("info", help="cells and named groups of a .msh file")
+    p.add_argument("file")
+    p.set_defaults(handler=_mesh_info)
+    for name in geometry.GENERATORS:
+        p = kinds.add_parser(name, help=geometry.generator_summary(name),
+                             description=inspect.getdoc(geometry.GENERATORS[name]),
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+        p.add_argument("--out", required=True, metavar="FILE", help="the .msh file to write")
+        for param, default, unit, text in geometry.generator_parameters(name):
+            if isinstance(default, tuple):
+                kind, shown = _float_list, ",".join(f"{v:g}" for v in default) or "none"
+            else:
+                kind, shown = type(default), default
+            p.add_argument("--" + param.replace("_", "-"), dest=param, type=kind, default=default,
+                           metavar=kind.__name__.upper().strip("_"),
+                           help=f"{text} [{unit}] (default: {shown})")
+        p.set_defaults(handler=_mesh_write, mesh_generator=name)
+    parser.set_defaults(handler=lambda args: parser.print_help() or 0)
+
+
+def _float_list(text: str) -> tuple:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated numbers expected (got {text!r})") from None
+
+
+def _mesh_list(args) -> int:
+    from . import geometry
+
+    for name in geometry.GENERATORS:
+        print(f"{name:10s} {geometry.generator_summary(name)}")
+    return 0
+
+
+def _print_msh(path) -> None:
+    from . import geometry
+
+    info = geometry.describe_msh(path)
+    cells = {1: "segments", 2: "triangles", 3: "tetrahedra"}.get(info["dim"], "cells")
+    print(f"{path}: {info['cells']} {cells}, {info['nodes']} nodes ({info['dim']}D)")
+    print("  cell groups:  " + (", ".join(f"{k} ({n})" for k, n in info["cell_groups"].items()) or "(none)"))
+    print("  facet groups: " + (", ".join(f"{k} ({n})" for k, n in info["facet_groups"].items()) or "(none)"))
+
+
+def _mesh_info(args) -> int:
+    _print_msh(args.file)
+    return 0
+
+
+def _mesh_write(args) -> int:
+    from . import geometry
+
+    name = args.mesh_generator
+    params = {p: getattr(args, p) for p, *_ in geometry.generator_parameters(name)}
+    path = geometry.write_msh(name, args.out, **params)
+    print("wrote ", end="")
+    _print_msh(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="suffem", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -116,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_triaxial)
 
     _add_calibrate(sub)
+    _add_mesh(sub)
     return parser
 
 

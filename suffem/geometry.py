@@ -2,10 +2,46 @@
 
 Each generator takes its dimensions [m] and mesh sizes [m], builds the model on
 rank 0 and returns a :class:`suffem.fe.domain.Domain` (distributed over the
-communicator), or writes a .msh file.
+communicator), or writes a .msh file. The generators are
+
+``cylinder``
+    the triaxial sample: an extruded disk (:func:`build_cylinder`).
+``dam``
+    a zoned embankment dam cross-section on a foundation layer, optionally
+    with a cutoff under the core and optionally extruded along z (:func:`build_dam`).
+``tunnel``
+    a circular opening in (layered) ground (:func:`build_tunnel`).
+
+A generator is ``build_NAME(gmsh, **params)``: it only adds to the current gmsh
+model and returns ``{"facets": {name: id}, "cells": {name: id}, "gdim": d}``.
+Its parameters have defaults in the signature and a unit and help line in
+:data:`PARAMETERS` (the ``suffem mesh NAME --help`` options are made from both).
+Every input is checked by a pure ``*_layout`` function before gmsh is called, on
+every rank, so a bad value stops all ranks with a message naming the parameter.
+
+Design rules common to the generators:
+
+* OCC kernel; zones that touch are fragmented (``occ.fragment``) so that the
+  mesh is conforming: zones share the nodes of their interfaces.
+* Every boundary facet belongs to exactly one named facet group. Boundary
+  curves (surfaces in 3D) are classified after the fragment by where their
+  centre of mass lies, never by entity numbers (which the Booleans change).
+* Physical-group ids are fixed per name (see ``DAM_FACETS`` etc.), so a group
+  keeps its id whether or not optional groups are present.
+* Mesh sizes come from gmsh fields only (sizes from points and curvature are
+  switched off): a constant fine size inside the refined zones (``Restrict``)
+  and a ``Distance`` + ``Threshold`` ramp from the fine size to the general size
+  outside them.
+
+gmsh version differences (Debian 12 has 4.8, Debian 13 4.13) are kept here:
+``gmsh.isInitialized`` (missing in 4.8, see :func:`_gmsh_session`) and the
+sampling option of the Distance field (:func:`_set_distance_sampling`).
 """
 from __future__ import annotations
 
+import inspect
+import math
+import numbers
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -35,13 +71,131 @@ def _gmsh_session(name: str):
             _STATE["initialized"] = False
 
 
+# ---------------------------------------------------------------- input checks
 def _positive(**values):
     for name, value in values.items():
         if not value > 0:
             raise SuffemInputError(f"mesh.{name}: must be > 0 m (got {value!r})")
 
 
-def build_cylinder(gmsh, height: float, diameter: float, size: float) -> dict:
+def _nonnegative(**values):
+    for name, value in values.items():
+        if not value >= 0:
+            raise SuffemInputError(f"mesh.{name}: must be >= 0 m (got {value!r})")
+
+
+def _require(condition: bool, name: str, allowed: str, got=None) -> None:
+    if not condition:
+        got_text = "" if got is None else f" (got {got!r})"
+        raise SuffemInputError(f"mesh.{name}: must be {allowed}{got_text}")
+
+
+def _finite_numbers(params: dict) -> None:
+    for name, value in params.items():
+        values = value if isinstance(value, (tuple, list)) else [value]
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise SuffemInputError(f"mesh.{name}: must be a finite number (got {value!r})")
+
+
+# ---------------------------------------------------------------- gmsh helpers
+def _set_distance_sampling(gmsh, field: int, points: int) -> None:
+    """Sampling points per curve of a Distance field: 'Sampling' from gmsh 4.11, 'NumPointsPerCurve' before."""
+    for option in ("Sampling", "NumPointsPerCurve"):
+        try:
+            gmsh.model.mesh.field.setNumber(field, option, points)
+            return
+        except Exception:  # gmsh raises a bare Exception for an unknown field option
+            continue
+
+
+def _size_fields(gmsh, fine_surfaces, fine_curves, size_fine, size, distance, sampling) -> None:
+    """Background size: ``size_fine`` in ``fine_surfaces``, growing linearly to ``size`` at
+    ``distance`` from ``fine_curves`` (their boundary), ``size`` beyond."""
+    field = gmsh.model.mesh.field
+    dist = field.add("Distance")
+    field.setNumbers(dist, "CurvesList", sorted(set(fine_curves)))
+    _set_distance_sampling(gmsh, dist, sampling)
+    ramp = field.add("Threshold")
+    field.setNumber(ramp, "InField", dist)
+    field.setNumber(ramp, "SizeMin", size_fine)
+    field.setNumber(ramp, "SizeMax", size)
+    field.setNumber(ramp, "DistMin", 0.0)
+    field.setNumber(ramp, "DistMax", max(distance, 1e-12))
+    fields = [ramp]
+    if fine_surfaces:
+        const = field.add("MathEval")
+        field.setString(const, "F", repr(float(size_fine)))
+        inside = field.add("Restrict")
+        field.setNumber(inside, "InField", const)
+        field.setNumbers(inside, "SurfacesList", sorted(set(fine_surfaces)))
+        fields.append(inside)
+    both = field.add("Min")
+    field.setNumbers(both, "FieldsList", fields)
+    field.setAsBackgroundMesh(both)
+    for option in ("Mesh.MeshSizeFromPoints", "Mesh.MeshSizeFromCurvature", "Mesh.MeshSizeExtendFromBoundary"):
+        gmsh.option.setNumber(option, 0)
+    gmsh.option.setNumber("Mesh.MeshSizeMin", 0.0)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", size)
+
+
+def _add_groups(gmsh, dim: int, groups: dict, ids: dict) -> dict:
+    """Physical groups {name: tags} of dimension ``dim`` with the fixed ``ids``; empty groups are left out."""
+    names = {}
+    for name, tags in groups.items():
+        if not tags:
+            continue
+        gmsh.model.addPhysicalGroup(dim, sorted(tags), ids[name])
+        gmsh.model.setPhysicalName(dim, ids[name], name)
+        names[name] = ids[name]
+    return names
+
+
+def _polygon(gmsh, points) -> int:
+    occ = gmsh.model.occ
+    tags = [occ.addPoint(x, y, 0.0) for x, y in points]
+    lines = [occ.addLine(tags[k], tags[(k + 1) % len(tags)]) for k in range(len(tags))]
+    return occ.addPlaneSurface([occ.addCurveLoop(lines)])
+
+
+def _fragment_zones(gmsh, zones: dict) -> dict:
+    """Fragment the surfaces {zone: tag} into a conforming set; {zone: [new tags]}.
+
+    Where zones overlap, the later zone in ``zones`` owns the overlap (the cutoff
+    is cut out of the foundation this way)."""
+    occ = gmsh.model.occ
+    names = list(zones)
+    dimtags = [(2, zones[n]) for n in names]
+    _, mapping = occ.fragment(dimtags[:1], dimtags[1:])
+    occ.synchronize()
+    owned, out = set(), {}
+    for name, pieces in reversed(list(zip(names, mapping))):
+        tags = [t for d, t in pieces if d == 2 and t not in owned]
+        owned.update(tags)
+        out[name] = tags
+    return {n: out[n] for n in names}
+
+
+def _classify_boundary(gmsh, entities, classify) -> dict:
+    """{group: [tags]} of the boundary of ``entities`` (dim, tag), by ``classify(x, y, z)`` of
+    each boundary entity's centre of mass. Internal interfaces cancel (combined boundary)."""
+    groups = {}
+    for dim, tag in gmsh.model.getBoundary(entities, combined=True, oriented=False, recursive=False):
+        x, y, z = gmsh.model.occ.getCenterOfMass(dim, tag)
+        name = classify(x, y, z)
+        if name is None:  # a bug in the generator, not bad input
+            raise RuntimeError(f"geometry: boundary entity ({dim}, {tag}) at ({x:g}, {y:g}, {z:g}) unclassified")
+        groups.setdefault(name, []).append(abs(tag))
+    return groups
+
+
+# ---------------------------------------------------------------- cylinder
+def _cylinder_layout(height: float, diameter: float, size: float) -> dict:
+    _positive(height=height, diameter=diameter, size=size)
+    return {}
+
+
+def build_cylinder(gmsh, height: float = 0.1, diameter: float = 0.1, size: float = 0.01) -> dict:
     """A vertical cylinder on z = 0 with groups bottom, top, lateral and the volume 'sample'.
 
     The disk is meshed with triangles of ``size`` and extruded in layers of about ``size``
@@ -50,7 +204,7 @@ def build_cylinder(gmsh, height: float, diameter: float, size: float) -> dict:
     exact solution of the discrete problem, as it is of the real sample. A free tetrahedral
     mesh tilts its mantle facets, and on coarse meshes the stress varies by 10 % or more.
     """
-    _positive(height=height, diameter=diameter, size=size)
+    _cylinder_layout(height, diameter, size)
     radius = diameter / 2.0
     disk = gmsh.model.occ.addDisk(0.0, 0.0, 0.0, radius, radius)
     layers = max(1, int(round(height / size)))
@@ -75,7 +229,373 @@ def build_cylinder(gmsh, height: float, diameter: float, size: float) -> dict:
     return {"facets": names, "cells": {"sample": 1}, "gdim": 3}
 
 
-GENERATORS = {"cylinder": build_cylinder}
+# ---------------------------------------------------------------- dam
+#: Zones of the dam section, ids fixed (cell groups).
+DAM_ZONES = {"upstream_shell": 1, "core": 2, "filter": 3, "downstream_shell": 4, "foundation": 5, "cutoff": 6}
+#: Boundary pieces of the dam section, ids fixed (facet groups).
+DAM_FACETS = {
+    "upstream_face": 1,      # upstream slope + upstream ground surface: where the reservoir acts
+    "crest": 2,
+    "downstream_face": 3,    # downstream slope above the toe drain: a seepage face
+    "toe_drain": 4,          # lowest part of the downstream slope, at the toe
+    "downstream_ground": 5,  # ground surface downstream of the toe
+    "downstream_end": 6,     # vertical far end of the foundation, downstream
+    "base": 7,               # bottom of the foundation (of the dam without foundation)
+    "upstream_end": 8,       # vertical far end of the foundation, upstream
+    "side_left": 9,          # 3D only: plane z = 0
+    "side_right": 10,        # 3D only: plane z = extrude_length
+}
+
+
+def dam_layout(height: float, crest_width: float, upstream_slope: float,
+               downstream_slope: float, core_top_width: float, core_slope: float,
+               filter_width: float, foundation_depth: float, upstream_extent: float,
+               downstream_extent: float, cutoff_depth: float, cutoff_width: float,
+               toe_drain_length: float, size: float, size_core: float,
+               refine_distance: float, extrude_length: float, extrude_layers: int) -> dict:
+    """The checked geometry of :func:`build_dam`: zone polygons and key abscissae [m].
+
+    Pure (no gmsh): every check on the input happens here.
+    """
+    params = dict(locals())
+    _finite_numbers(params)
+    _positive(height=height, crest_width=crest_width, upstream_slope=upstream_slope,
+              downstream_slope=downstream_slope, core_top_width=core_top_width,
+              size=size, size_core=size_core)
+    _nonnegative(core_slope=core_slope, filter_width=filter_width, foundation_depth=foundation_depth,
+                 upstream_extent=upstream_extent, downstream_extent=downstream_extent,
+                 cutoff_depth=cutoff_depth, toe_drain_length=toe_drain_length,
+                 refine_distance=refine_distance, extrude_length=extrude_length)
+    H, cw, ct, cs, fw = height, crest_width, core_top_width, core_slope, filter_width
+    _require(size_core <= size, "size_core", f"<= size = {size} m", size_core)
+    _require(ct / 2 + fw < cw / 2, "core_top_width",
+             f"such that core_top_width/2 + filter_width < crest_width/2 = {cw / 2:g} m "
+             "(the core and filter must lie inside the crest, with shell on both sides)", ct)
+    x_up_toe = -cw / 2 - upstream_slope * H
+    x_down_toe = cw / 2 + downstream_slope * H
+    x_core_up = -ct / 2 - cs * H        # upstream foot of the core
+    x_core_down = ct / 2 + cs * H       # downstream foot of the core
+    x_filter_down = x_core_down + fw    # downstream foot of the filter
+    _require(x_core_up > x_up_toe, "core_slope",
+             f"< upstream_slope = {upstream_slope:g} with these widths: the core's upstream foot "
+             f"(x = {x_core_up:g} m) must lie inside the upstream toe (x = {x_up_toe:g} m)", cs)
+    _require(x_filter_down < x_down_toe, "core_slope",
+             f"smaller: the filter's downstream foot (x = {x_filter_down:g} m) must lie inside "
+             f"the downstream toe (x = {x_down_toe:g} m)", cs)
+    _require(toe_drain_length < downstream_slope * H, "toe_drain_length",
+             f"< downstream_slope * height = {downstream_slope * H:g} m (the drain is the lowest "
+             "part of the downstream slope, measured horizontally from the toe)", toe_drain_length)
+    D = foundation_depth
+    if D == 0:
+        _require(cutoff_depth == 0, "cutoff_depth", "0 when foundation_depth = 0 (no foundation to cut off)",
+                 cutoff_depth)
+    if cutoff_depth > 0:
+        _require(cutoff_depth <= D, "cutoff_depth", f"<= foundation_depth = {D:g} m", cutoff_depth)
+        _positive(cutoff_width=cutoff_width)
+        _require(cutoff_width < x_core_down - x_core_up, "cutoff_width",
+                 f"< the core's base width = {x_core_down - x_core_up:g} m (the cutoff lies under the core)",
+                 cutoff_width)
+    if extrude_length > 0:
+        _require(isinstance(extrude_layers, numbers.Integral) and extrude_layers >= 1, "extrude_layers",
+                 "an integer >= 1", extrude_layers)
+    x_drain_top = x_down_toe - toe_drain_length
+    zones = {
+        "upstream_shell": [(x_up_toe, 0.0), (x_core_up, 0.0), (-ct / 2, H), (-cw / 2, H)],
+        "core": [(x_core_up, 0.0), (x_core_down, 0.0), (ct / 2, H), (-ct / 2, H)],
+    }
+    if fw > 0:
+        zones["filter"] = [(x_core_down, 0.0), (x_filter_down, 0.0), (ct / 2 + fw, H), (ct / 2, H)]
+    shell = [(x_filter_down, 0.0), (x_down_toe, 0.0)]
+    if 0 < toe_drain_length:
+        shell.append((x_drain_top, toe_drain_length / downstream_slope))
+    zones["downstream_shell"] = shell + [(cw / 2, H), (ct / 2 + fw, H)]
+    x_left, x_right = x_up_toe - upstream_extent, x_down_toe + downstream_extent
+    if D > 0:
+        zones["foundation"] = [(x_left, -D), (x_right, -D), (x_right, 0.0), (x_left, 0.0)]
+    if cutoff_depth > 0:
+        w = cutoff_width / 2
+        zones["cutoff"] = [(-w, -cutoff_depth), (w, -cutoff_depth), (w, 0.0), (-w, 0.0)]
+    return {
+        "zones": zones, "x_up_toe": x_up_toe, "x_down_toe": x_down_toe, "x_drain_top": x_drain_top,
+        "x_left": x_left, "x_right": x_right, "height": H, "foundation_depth": D,
+        "scale": max(x_right - x_left, H + D), "params": params,
+    }
+
+
+def build_dam(gmsh, height: float = 10.0, crest_width: float = 6.0, upstream_slope: float = 2.5,
+              downstream_slope: float = 2.0, core_top_width: float = 3.0, core_slope: float = 0.3,
+              filter_width: float = 1.0, foundation_depth: float = 8.0, upstream_extent: float = 15.0,
+              downstream_extent: float = 15.0, cutoff_depth: float = 0.0, cutoff_width: float = 2.0,
+              toe_drain_length: float = 4.0, size: float = 0.6, size_core: float = 0.25,
+              refine_distance: float = 3.0, extrude_length: float = 0.0, extrude_layers: int = 10) -> dict:
+    """A zoned embankment dam cross-section on a foundation layer (plane, x-y; or extruded along z).
+
+    Coordinates: x horizontal, from upstream (left) to downstream (right), x = 0 on the
+    dam axis (the centre line of the core and crest); y vertical up, y = 0 on the ground
+    surface (the dam's base), so the crest is at y = height and the foundation's bottom
+    at y = -foundation_depth. A reservoir level is then its depth above the ground.
+
+    Zones (cell groups): ``upstream_shell``, ``core`` (centred on the axis, top width
+    ``core_top_width`` at the crest, both faces at ``core_slope`` H:V), ``filter`` (a
+    chimney of horizontal width ``filter_width`` against the core's downstream face; absent
+    if 0), ``downstream_shell``, ``foundation`` (absent if ``foundation_depth`` = 0: a dam on
+    impervious rock), ``cutoff`` (a wall of ``cutoff_width`` under the core axis down to
+    ``cutoff_depth``; absent if 0; at ``foundation_depth`` it reaches the base). The core and
+    filter reach the crest. Slopes are H:V (2.5 means 2.5 m across per 1 m up).
+
+    Boundary (facet groups), each boundary facet in exactly one: ``upstream_face`` (the
+    upstream slope and the ground surface upstream of the toe: everything the reservoir
+    wets when full), ``crest``, ``downstream_face`` (the downstream slope above the toe
+    drain: a seepage face), ``toe_drain`` (the lowest ``toe_drain_length`` of the downstream
+    slope, measured horizontally from the toe; absent if 0), ``downstream_ground`` (ground
+    surface downstream of the toe), ``downstream_end`` and ``upstream_end`` (the vertical far
+    ends of the foundation, ``upstream_extent`` and ``downstream_extent`` beyond the toes),
+    ``base`` (bottom of the foundation; without foundation the dam's base). Extruded
+    (``extrude_length`` > 0) the same names label the extruded surfaces and volumes, and
+    ``side_left`` (z = 0) and ``side_right`` (z = extrude_length) the end planes. The 3D mesh
+    is the 2D mesh extruded in ``extrude_layers`` layers (tetrahedra), like the cylinder's.
+
+    Mesh sizes: ``size_core`` in the core, filter and cutoff, growing linearly to ``size``
+    over ``refine_distance`` outside them: the gradients and the erosion concentrate in and
+    around the core, the shells and the foundation far away only carry the flow.
+    """
+    layout = dam_layout(**{k: v for k, v in locals().items() if k != "gmsh"})  # the same names
+    occ = gmsh.model.occ
+    surfaces = _fragment_zones(gmsh, {name: _polygon(gmsh, pts) for name, pts in layout["zones"].items()})
+    H, D = height, layout["foundation_depth"]
+    tol = 1e-7 * layout["scale"]
+    x_up, x_down, x_drain = layout["x_up_toe"], layout["x_down_toe"], layout["x_drain_top"]
+    x_left, x_right = layout["x_left"], layout["x_right"]
+
+    def classify_xy(x, y):
+        if D > 0 and abs(y + D) < tol:
+            return "base"
+        if D > 0 and abs(x - x_left) < tol:
+            return "upstream_end"
+        if D > 0 and abs(x - x_right) < tol:
+            return "downstream_end"
+        if abs(y - H) < tol:
+            return "crest"
+        if abs(y) < tol:  # on the ground surface
+            if x < x_up:
+                return "upstream_face"
+            if x > x_down:
+                return "downstream_ground"
+            return "base" if D == 0 else None
+        if 0 < y < H:
+            if x < 0:
+                return "upstream_face"
+            return "toe_drain" if x > x_drain else "downstream_face"
+        return None
+
+    fine = [t for zone in ("core", "filter", "cutoff") for t in surfaces.get(zone, [])]
+    fine_curves = [abs(t) for _, t in gmsh.model.getBoundary([(2, s) for s in fine], oriented=False)]
+    # enough samples that the distance is exact to a fraction of the fine size
+    sampling = int(min(2000, max(50, 4 * layout["scale"] / size_core)))
+    _size_fields(gmsh, fine, fine_curves, size_core, size, refine_distance, sampling)
+
+    if extrude_length == 0:
+        all_surfaces = [(2, t) for tags in surfaces.values() for t in tags]
+        facets = _classify_boundary(gmsh, all_surfaces, lambda x, y, z: classify_xy(x, y))
+        facet_names = _add_groups(gmsh, 1, facets, DAM_FACETS)
+        cell_names = _add_groups(gmsh, 2, surfaces, DAM_ZONES)
+        gmsh.model.mesh.generate(2)
+        return {"facets": facet_names, "cells": cell_names, "gdim": 2}
+
+    L = extrude_length
+    order = [(name, t) for name, tags in surfaces.items() for t in tags]
+    extruded = occ.extrude([(2, t) for _, t in order], 0.0, 0.0, L, numElements=[extrude_layers],
+                           recombine=False)
+    occ.synchronize()
+    volumes_in_order = [t for d, t in extruded if d == 3]  # one per input surface, in input order
+    volumes = {name: [] for name in surfaces}
+    for (name, _), vol in zip(order, volumes_in_order):
+        volumes[name].append(vol)
+
+    def classify_xyz(x, y, z):
+        if abs(z) < tol:
+            return "side_left"
+        if abs(z - L) < tol:
+            return "side_right"
+        return classify_xy(x, y)
+
+    facets = _classify_boundary(gmsh, [(3, v) for v in volumes_in_order], classify_xyz)
+    facet_names = _add_groups(gmsh, 2, facets, DAM_FACETS)
+    cell_names = _add_groups(gmsh, 3, volumes, DAM_ZONES)
+    gmsh.model.mesh.generate(3)
+    return {"facets": facet_names, "cells": cell_names, "gdim": 3}
+
+
+# ---------------------------------------------------------------- tunnel
+TUNNEL_FACETS = {"lining": 1, "ground_surface": 2, "sides": 3, "bottom": 4}
+
+
+def tunnel_layout(width: float, depth: float, radius: float, centre_depth: float,
+                  layer_depths: tuple, size: float, size_near: float,
+                  refine_distance: float) -> dict:
+    """The checked geometry of :func:`build_tunnel`: layer bands and cell-group names.
+
+    Pure (no gmsh): every check on the input happens here.
+    """
+    layer_depths = tuple(layer_depths)
+    params = dict(locals())
+    _finite_numbers(params)
+    _positive(width=width, depth=depth, radius=radius, centre_depth=centre_depth, size=size,
+              size_near=size_near)
+    _nonnegative(refine_distance=refine_distance)
+    _require(size_near <= size, "size_near", f"<= size = {size} m", size_near)
+    _require(centre_depth - radius > 0, "centre_depth",
+             f"> radius = {radius:g} m (the tunnel must lie below the ground surface)", centre_depth)
+    _require(centre_depth + radius < depth, "centre_depth",
+             f"< depth - radius = {depth - radius:g} m (the tunnel must lie above the model's bottom)",
+             centre_depth)
+    _require(2 * radius < width, "radius", f"< width/2 = {width / 2:g} m (the tunnel must fit in the model)",
+             radius)
+    previous = 0.0
+    for d in layer_depths:
+        _require(previous < d < depth, "layer_depths",
+                 f"increasing depths of layer interfaces strictly between 0 and depth = {depth:g} m",
+                 layer_depths)
+        # an interface tangent to the opening would leave a zero-thickness sliver
+        _require(abs(abs(d - centre_depth) - radius) > 0.01 * radius, "layer_depths",
+                 "interfaces not tangent to the tunnel (|depth - centre_depth| != radius)", layer_depths)
+        previous = d
+    tops = (0.0,) + layer_depths
+    bottoms = layer_depths + (depth,)
+    names = ["ground"] if not layer_depths else [f"layer_{k}" for k in range(1, len(tops) + 1)]
+    return {"bands": list(zip(names, tops, bottoms)), "scale": max(width, depth), "params": params}
+
+
+def build_tunnel(gmsh, width: float = 60.0, depth: float = 40.0, radius: float = 3.0,
+                 centre_depth: float = 15.0, layer_depths: tuple = (), size: float = 1.25,
+                 size_near: float = 0.2, refine_distance: float = 12.0) -> dict:
+    """A circular tunnel in (layered) ground, plane strain / plane flow (x-y).
+
+    Coordinates: x horizontal with x = 0 on the tunnel axis, the model spanning
+    [-width/2, width/2]; y vertical up with the ground surface at y = 0, the model's
+    bottom at y = -depth and the tunnel centre at y = -centre_depth.
+
+    Cell groups: ``ground`` if there are no layers; with ``layer_depths`` (depths of the
+    horizontal interfaces below the surface, increasing) ``layer_1`` (the top layer) to
+    ``layer_{n+1}``, so an erodible layer around the tunnel is the band between two depths.
+
+    Facet groups: ``lining`` (the circle; a drained lining is p = 0 there, a leaking one a
+    Robin condition with the lining's conductance: a boundary condition, so the mesh is the
+    same), ``ground_surface`` (y = 0), ``sides`` (x = +-width/2), ``bottom`` (y = -depth).
+
+    Mesh sizes: ``size_near`` on the lining, growing linearly to ``size`` at
+    ``refine_distance`` from it (gmsh Distance + Threshold fields).
+    """
+    layout = tunnel_layout(width, depth, radius, centre_depth, layer_depths, size, size_near, refine_distance)
+    occ = gmsh.model.occ
+    bands = layout["bands"]
+    rects = [occ.addRectangle(-width / 2, -bottom, 0.0, width, bottom - top) for _, top, bottom in bands]
+    disk = occ.addDisk(0.0, -centre_depth, 0.0, radius, radius)
+    # the cut of several objects keeps their shared interfaces shared (a conforming set)
+    pieces, _ = occ.cut([(2, r) for r in rects], [(2, disk)], removeObject=True, removeTool=True)
+    if len(pieces) > 1:
+        pieces, _ = occ.fragment(pieces[:1], pieces[1:])
+    occ.synchronize()
+    tol = 1e-7 * layout["scale"]
+    cells = {name: [] for name, _, _ in bands}
+    for dim, tag in pieces:
+        y = occ.getCenterOfMass(dim, tag)[1]
+        name = next(n for n, top, bottom in bands if -bottom - tol <= y <= -top + tol)
+        cells[name].append(tag)
+
+    def classify(x, y, z):
+        if abs(y) < tol:
+            return "ground_surface"
+        if abs(y + depth) < tol:
+            return "bottom"
+        if abs(abs(x) - width / 2) < tol:
+            return "sides"
+        if math.hypot(x, y + centre_depth) < radius * (1 + 1e-9):  # an arc's centre of mass lies inside
+            return "lining"
+        return None
+
+    facets = _classify_boundary(gmsh, pieces, classify)
+    sampling = int(min(2000, max(50, 8 * math.pi * radius / size_near)))
+    _size_fields(gmsh, [], facets["lining"], size_near, size, refine_distance, sampling)
+    facet_names = _add_groups(gmsh, 1, facets, TUNNEL_FACETS)
+    cell_names = _add_groups(gmsh, 2, cells, {name: k for k, name in enumerate(cells, start=1)})
+    gmsh.model.mesh.generate(2)
+    return {"facets": facet_names, "cells": cell_names, "gdim": 2}
+
+
+# ---------------------------------------------------------------- registry
+GENERATORS = {"cylinder": build_cylinder, "dam": build_dam, "tunnel": build_tunnel}
+_LAYOUTS = {"cylinder": _cylinder_layout, "dam": dam_layout, "tunnel": tunnel_layout}
+
+#: {generator: {parameter: (unit, help)}}: the ``suffem mesh NAME`` options.
+PARAMETERS = {
+    "cylinder": {
+        "height": ("m", "sample height (z from 0 to height)"),
+        "diameter": ("m", "sample diameter"),
+        "size": ("m", "mesh size (triangles of the disk, extrusion layers)"),
+    },
+    "dam": {
+        "height": ("m", "dam height: crest at y = height above the ground y = 0"),
+        "crest_width": ("m", "crest width, centred on the dam axis x = 0"),
+        "upstream_slope": ("H:V", "upstream slope, horizontal per vertical"),
+        "downstream_slope": ("H:V", "downstream slope, horizontal per vertical"),
+        "core_top_width": ("m", "core width at the crest, centred on the axis"),
+        "core_slope": ("H:V", "slope of both core faces (0: vertical faces)"),
+        "filter_width": ("m", "horizontal width of the chimney filter downstream of the core (0: none)"),
+        "foundation_depth": ("m", "foundation layer thickness below the ground (0: none, impervious base)"),
+        "upstream_extent": ("m", "foundation beyond the upstream toe"),
+        "downstream_extent": ("m", "foundation beyond the downstream toe"),
+        "cutoff_depth": ("m", "depth of a cutoff wall under the core axis (0: none)"),
+        "cutoff_width": ("m", "cutoff wall width"),
+        "toe_drain_length": ("m", "toe drain: lowest part of the downstream slope, horizontal length (0: none)"),
+        "size": ("m", "general mesh size"),
+        "size_core": ("m", "mesh size in the core, filter and cutoff"),
+        "refine_distance": ("m", "distance over which the size grows from size_core to size"),
+        "extrude_length": ("m", "extrude the section along z over this length (0: 2D)"),
+        "extrude_layers": ("-", "element layers of the extrusion (each turns a triangle into 3 tetrahedra)"),
+    },
+    "tunnel": {
+        "width": ("m", "model width, x from -width/2 to width/2"),
+        "depth": ("m", "model depth below the ground surface y = 0"),
+        "radius": ("m", "tunnel radius"),
+        "centre_depth": ("m", "depth of the tunnel centre below the ground surface"),
+        "layer_depths": ("m", "comma-separated depths of layer interfaces (empty: one 'ground' zone)"),
+        "size": ("m", "mesh size far from the tunnel"),
+        "size_near": ("m", "mesh size on the lining"),
+        "refine_distance": ("m", "distance from the lining over which the size grows to size"),
+    },
+}
+
+
+def generator_parameters(name: str) -> list:
+    """[(parameter, default, unit, help)] of the generator ``name``, in signature order."""
+    _known(name)
+    signature = inspect.signature(GENERATORS[name])
+    return [(p.name, p.default, *PARAMETERS[name][p.name])
+            for p in list(signature.parameters.values())[1:]]
+
+
+def generator_summary(name: str) -> str:
+    """The first line of the generator's docstring."""
+    _known(name)
+    return inspect.getdoc(GENERATORS[name]).splitlines()[0]
+
+
+def _known(name: str) -> None:
+    if name not in GENERATORS:
+        raise SuffemInputError(f"mesh: unknown generator {name!r}; allowed: {', '.join(GENERATORS)}")
+
+
+def check_parameters(name: str, **params) -> None:
+    """Refuse unknown parameter names and bad values of the generator ``name`` (no gmsh needed)."""
+    _known(name)
+    allowed = [p for p, *_ in generator_parameters(name)]
+    unknown = [p for p in params if p not in allowed]
+    if unknown:
+        raise SuffemInputError(f"mesh.{unknown[0]}: not a parameter of {name!r}; allowed: {', '.join(allowed)}")
+    arguments = inspect.signature(GENERATORS[name]).bind(None, **params)
+    arguments.apply_defaults()
+    _LAYOUTS[name](**dict(list(arguments.arguments.items())[1:]))
 
 
 def build_domain(name: str, comm=None, **params):
@@ -86,22 +606,54 @@ def build_domain(name: str, comm=None, **params):
     from .fe.domain import Domain
 
     comm = comm or MPI.COMM_WORLD
-    if name not in GENERATORS:
-        raise SuffemInputError(f"mesh: unknown generator {name!r}; allowed: {', '.join(GENERATORS)}")
+    check_parameters(name, **params)  # on every rank: a bad value stops all ranks alike
     with _gmsh_session(name) as gmsh:
-        info = GENERATORS[name](gmsh, **params) if comm.rank == 0 else None
+        info = None
+        if comm.rank == 0:
+            try:
+                info = GENERATORS[name](gmsh, **params)
+            except Exception as err:  # noqa: BLE001  (sent to the other ranks, then raised)
+                info = err
         info = comm.bcast(info, root=0)
+        if isinstance(info, Exception):
+            raise info
         mesh, cell_tags, facet_tags = compat.gmsh_model_to_mesh(gmsh.model, comm, 0, gdim=info["gdim"])
     return Domain(mesh, facet_tags, info["facets"], cell_tags, info["cells"])
 
 
 def write_msh(name: str, path: str | Path, **params) -> Path:
     """Build the generator ``name`` and write it as a .msh file (serial)."""
-    if name not in GENERATORS:
-        raise SuffemInputError(f"mesh: unknown generator {name!r}; allowed: {', '.join(GENERATORS)}")
+    check_parameters(name, **params)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with _gmsh_session(name) as gmsh:
         GENERATORS[name](gmsh, **params)
         gmsh.write(str(path))
     return path
+
+
+def describe_msh(path: str | Path) -> dict:
+    """What a .msh file holds: {"dim", "nodes", "cells", "cell_groups": {name: n},
+    "facet_groups": {name: n}} with element counts per named physical group."""
+    import numpy as np
+
+    path = Path(path)
+    if not path.is_file():
+        raise SuffemInputError(f"mesh {path}: no such file")
+    with _gmsh_session("describe") as gmsh:
+        gmsh.open(str(path))  # opening merges into a new model of its own
+        groups = gmsh.model.getPhysicalGroups()
+        dim = max((d for d, _ in groups), default=gmsh.model.getDimension())
+        counts = {}
+        for d, tag in groups:
+            n = 0
+            for entity in gmsh.model.getEntitiesForPhysicalGroup(d, tag):
+                _, element_tags, _ = gmsh.model.mesh.getElements(d, entity)
+                n += sum(len(t) for t in element_tags)
+            counts[(d, tag)] = (gmsh.model.getPhysicalName(d, tag) or str(tag), n)
+        node_tags, _, _ = gmsh.model.mesh.getNodes()
+        n_nodes = int(np.unique(node_tags).size)
+    cells = {name: n for (d, _), (name, n) in counts.items() if d == dim}
+    facets = {name: n for (d, _), (name, n) in counts.items() if d == dim - 1}
+    return {"dim": dim, "nodes": n_nodes, "cells": sum(cells.values()), "cell_groups": cells,
+            "facet_groups": facets}

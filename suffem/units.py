@@ -10,7 +10,7 @@ UNITS = {
         "m/s": 1.0, "cm/s": 1e-2, "mm/s": 1e-3,
         "m/min": 1.0 / 60.0, "cm/min": 1e-2 / 60.0, "mm/min": 1e-3 / 60.0,
     },
-    "time": {"s": 1.0, "min": 60.0, "h": 3600.0},
+    "time": {"s": 1.0, "min": 60.0, "h": 3600.0, "d": 86400.0},
     "fraction": {"1": 1.0, "%": 1e-2},
     "density": {"kg/m3": 1.0, "g/cm3": 1e3},
     "kinematic_viscosity": {"m2/s": 1.0},

@@ -60,13 +60,28 @@ def gmsh_model_to_mesh(model, comm, rank: int = 0, gdim: int = 3):
 
 
 def read_msh(path: str, comm, rank: int = 0, gdim: int = 3):
-    """(mesh, cell_tags, facet_tags) from a .msh file."""
-    from dolfinx.io import gmshio
+    """(mesh, cell_tags, facet_tags) from a .msh file.
 
-    out = gmshio.read_from_msh(str(path), comm, rank, gdim=gdim)
-    if hasattr(out, "mesh"):
-        return out.mesh, out.cell_tags, out.facet_tags
-    return out[0], out[1], out[2]
+    Opened with the gmsh API on ``rank`` and passed through ``gmsh_model_to_mesh``: the same
+    route on every version (``gmshio.read_from_msh`` of 0.5.2 fails with a NameError on rank 0).
+    """
+    import gmsh
+
+    started = False
+    if comm.rank == rank:
+        started = not (gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False)
+        if started:
+            gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(path))
+    try:
+        return gmsh_model_to_mesh(gmsh.model, comm, rank, gdim=gdim)
+    finally:
+        if comm.rank == rank:
+            if started:
+                gmsh.finalize()
+            else:
+                gmsh.model.remove()
 
 
 def num_owned_cells(mesh) -> int:

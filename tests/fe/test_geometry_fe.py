@@ -1,0 +1,131 @@
+"""The gmsh generators loaded into DOLFINx: zones and named boundaries survive the distribution.
+
+Serial and under ``mpirun -n 2`` (marked mpi): zone areas by integrating 1 over
+each cell group, boundary lengths by integrating 1 over each facet group, and
+the sum of the groups equal to the whole boundary (every exterior facet tagged
+exactly once). A .msh written by `suffem mesh` reads back with its names.
+"""
+import math
+
+import dolfinx
+import dolfinx.fem
+import pytest
+import ufl
+from mpi4py import MPI
+
+from suffem.cli import main
+from suffem.fe.domain import from_gmsh_file
+from suffem.geometry import build_domain, write_msh
+
+SMALL_DAM = dict(size=2.0, size_core=0.8, refine_distance=2.0)
+
+
+def _integral(form, comm) -> float:
+    return comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(form)), op=MPI.SUM)
+
+
+def _dam_areas(H=10.0, cw=6.0, us=2.5, ds=2.0, ct=3.0, cs=0.3, fw=1.0, D=8.0, ext=30.0, cut=(0.0, 0.0)):
+    base = cw + (us + ds) * H + ext
+    return {
+        "upstream_shell": H * (cw - ct) / 2 + (us - cs) * H ** 2 / 2,
+        "core": ct * H + cs * H ** 2,
+        "filter": fw * H,
+        "downstream_shell": H * ((cw - ct) / 2 - fw) + (ds - cs) * H ** 2 / 2,
+        "foundation": base * D - cut[0] * cut[1],
+        "cutoff": cut[0] * cut[1],
+    }
+
+
+
+
+def _check_boundary(domain, lengths: dict):
+    comm, one = domain.comm, dolfinx.fem.Constant(domain.mesh, 1.0)
+    ds = domain.ds()
+    total = _integral(one * ufl.ds(domain=domain.mesh), comm)
+    per_group = {name: _integral(one * ds(tag), comm) for name, tag in domain.facet_names.items()}
+    assert sum(per_group.values()) == pytest.approx(total, rel=1e-12)  # each exterior facet once
+    for name, length in lengths.items():
+        assert per_group[name] == pytest.approx(length, rel=1e-12), name
+
+
+@pytest.mark.mpi
+def test_dam_in_dolfinx_has_the_zone_areas_and_a_fully_named_boundary():
+    domain = build_domain("dam", cutoff_depth=4.0, cutoff_width=1.5, **SMALL_DAM)
+    assert domain.gdim == 2 and domain.tdim == 2
+    comm, one = domain.comm, dolfinx.fem.Constant(domain.mesh, 1.0)
+    dx = domain.dx()
+    areas = _dam_areas(cut=(4.0, 1.5))
+    assert set(domain.cell_names) == set(areas)
+    for zone, area in areas.items():
+        assert _integral(one * dx(domain.cell_names[zone]), comm) == pytest.approx(area, rel=1e-12), zone
+    domain.require_facet_groups(["upstream_face", "downstream_face", "toe_drain", "downstream_ground",
+                                 "crest", "base", "upstream_end", "downstream_end"])
+    _check_boundary(domain, {
+        "upstream_face": 15.0 + 10.0 * math.hypot(2.5, 1.0),
+        "downstream_face": 8.0 * math.hypot(2.0, 1.0),
+        "toe_drain": 4.0 * math.hypot(1.0, 0.5),
+        "crest": 6.0, "base": 81.0, "upstream_end": 8.0, "downstream_end": 8.0, "downstream_ground": 15.0,
+    })
+
+
+@pytest.mark.mpi
+def test_extruded_dam_in_dolfinx():
+    domain = build_domain("dam", size=3.0, size_core=1.5, refine_distance=1.0, extrude_length=4.0,
+                          extrude_layers=2)
+    assert domain.gdim == 3 and domain.tdim == 3
+    one = dolfinx.fem.Constant(domain.mesh, 1.0)
+    dx = domain.dx()
+    for zone, area in _dam_areas().items():
+        if area > 0:
+            assert _integral(one * dx(domain.cell_names[zone]), domain.comm) == pytest.approx(4.0 * area, rel=1e-11)
+    section = sum(a for a in _dam_areas().values())
+    _check_boundary(domain, {"side_left": section, "side_right": section, "crest": 24.0, "base": 4.0 * 81.0})
+
+
+@pytest.mark.mpi
+def test_tunnel_in_dolfinx():
+    domain = build_domain("tunnel", width=40.0, depth=30.0, radius=2.0, centre_depth=10.0,
+                          layer_depths=(5.0,), size=4.0, size_near=0.4, refine_distance=6.0)
+    comm, one = domain.comm, dolfinx.fem.Constant(domain.mesh, 1.0)
+    dx, ds = domain.dx(), domain.ds()
+    assert set(domain.cell_names) == {"layer_1", "layer_2"}
+    assert _integral(one * dx(domain.cell_names["layer_1"]), comm) == pytest.approx(200.0, rel=1e-12)
+    lining = _integral(one * ds(domain.facet_id("lining")), comm)
+    assert lining == pytest.approx(2 * math.pi * 2.0, rel=0.01)  # a polygon inscribed in the circle
+    _check_boundary(domain, {"ground_surface": 40.0, "bottom": 40.0, "sides": 60.0})
+
+
+@pytest.mark.mpi
+def test_written_msh_reads_back_with_its_names(tmp_path):
+    comm = MPI.COMM_WORLD
+    path = comm.bcast(str(tmp_path / "dam.msh") if comm.rank == 0 else None, root=0)
+    if comm.rank == 0:
+        write_msh("dam", path, toe_drain_length=0.0, **SMALL_DAM)
+    comm.barrier()
+    domain = from_gmsh_file(path, comm)
+    assert "toe_drain" not in domain.facet_names
+    assert set(domain.cell_names) == {"upstream_shell", "core", "filter", "downstream_shell", "foundation"}
+    one = dolfinx.fem.Constant(domain.mesh, 1.0)
+    assert _integral(one * domain.dx()(domain.cell_names["core"]), comm) == pytest.approx(60.0, rel=1e-12)
+    _check_boundary(domain, {"downstream_face": 10.0 * math.hypot(2.0, 1.0)})
+
+
+def test_suffem_mesh_dam_file_loads_with_from_gmsh_file(tmp_path, capsys):
+    out = tmp_path / "f.msh"
+    assert main(["mesh", "dam", "--out", str(out), "--size", "2", "--size-core", "0.8",
+                 "--cutoff-depth", "3"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    domain = from_gmsh_file(str(out), MPI.COMM_SELF)
+    assert set(domain.cell_names) == {"upstream_shell", "core", "filter", "downstream_shell", "foundation",
+                                      "cutoff"}
+    domain.require_facet_groups(["upstream_face", "downstream_face", "toe_drain", "downstream_ground",
+                                 "crest", "base", "upstream_end", "downstream_end"])
+    assert len(domain.facets("toe_drain")) > 0
+
+
+@pytest.mark.mpi
+def test_bad_input_stops_every_rank_alike():
+    from suffem.errors import SuffemInputError
+
+    with pytest.raises(SuffemInputError, match=r"mesh\.centre_depth:"):
+        build_domain("tunnel", radius=3.0, centre_depth=2.0)
