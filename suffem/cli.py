@@ -32,7 +32,15 @@ def _params(args) -> int:
 
 
 # ---------------------------------------------------------------- check
+def _is_scene(path) -> bool:
+    from .config import load_toml
+
+    return "kind" not in load_toml(path)
+
+
 def _check(args) -> int:
+    if _is_scene(args.run_file):
+        return _check_scene(args.run_file)
     from .config import read_run_file
     from .parameters import load_parameter_set
 
@@ -40,6 +48,39 @@ def _check(args) -> int:
     load_parameter_set(cfg["material"]["parameter_set"], cfg["material"]["overrides"])
     print(f"{args.run_file}: ok ({cfg['kind']} run)")
     return 0
+
+
+def _check_scene(path) -> int:
+    """Validate a scene: its keys and values, then its mesh and the groups it names."""
+    from mpi4py import MPI
+
+    from .fe.scene_model import build_scene_domain, check_against_mesh
+    from .scene import read_scene
+
+    scene = read_scene(path)
+    domain = build_scene_domain(scene, MPI.COMM_WORLD)
+    check_against_mesh(scene, domain)
+    cells = domain.comm.allreduce(domain.mesh.topology.index_map(domain.tdim).size_local)
+    if domain.comm.rank == 0:
+        physics = [k for k, on in scene["physics"].items() if on]
+        print(f"{path}: ok (scene; {cells} cells; physics: {', '.join(physics)}; "
+              f"zones: {', '.join(scene['materials'])}; boundaries: {', '.join(scene['flow']['boundary'])})")
+    return 0
+
+
+# ---------------------------------------------------------------- run
+def _run(args) -> int:
+    import logging
+
+    from mpi4py import MPI
+
+    from .fe.scene_model import run_scene
+    from .scene import read_scene
+
+    logging.getLogger().setLevel(logging.WARNING)  # the JIT's INFO lines
+    scene = read_scene(args.scene)
+    summary = run_scene(scene, MPI.COMM_WORLD, out=args.out)
+    return 1 if summary["failure"] and args.fail_on_failure else 0
 
 
 # ---------------------------------------------------------------- rev
@@ -171,9 +212,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="set name (for show)")
     p.set_defaults(handler=_params)
 
-    p = sub.add_parser("check", help="validate a run file without running it")
-    p.add_argument("run_file", help="a TOML run file (kind = 'rev' or 'triaxial')")
+    p = sub.add_parser("check", help="validate a scene or run file without running it")
+    p.add_argument("run_file", help="a TOML scene (see scenes/) or run file (kind = 'rev' or 'triaxial')")
     p.set_defaults(handler=_check)
+
+    p = sub.add_parser("run", help="run a finite-element scene (also under mpirun -n N)",
+                       description="Run the scene described by a TOML file: mesh, materials per zone, "
+                                   "physics switches, boundary conditions, schedules, outputs. See the "
+                                   "files in scenes/ for every section; `suffem check SCENE` validates "
+                                   "one first. Writes fields.xdmf (ParaView), integrals.csv, "
+                                   "summary.json and PNG figures.")
+    p.add_argument("scene")
+    p.add_argument("--out", help="output directory (default: the scene's output.directory)")
+    p.add_argument("--fail-on-failure", action="store_true",
+                   help="exit 1 when the soil failed during the run (default: a reported event, exit 0)")
+    p.set_defaults(handler=_run)
 
     p = sub.add_parser("rev", help="REV suffusion test at constant stress (paper Sec. 3.4, 4.2)",
                        description="Run a REV suffusion test described by a TOML run file; "

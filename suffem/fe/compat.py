@@ -174,3 +174,17 @@ def evaluate_expression(expr, mesh, cells) -> np.ndarray:
     if "mesh" in inspect.signature(expr.eval).parameters:
         return expr.eval(mesh, cells)
     return expr.eval(cells)
+
+
+# ---- cell sizes
+def cell_diameters(mesh, cells) -> np.ndarray:
+    """Circumscribed diameters h of the given local cells [m] (``dolfinx.mesh.h`` from 0.6; the
+    C++ function on the wrapped mesh before)."""
+    import dolfinx.cpp
+
+    tdim = mesh.topology.dim
+    cells = np.asarray(cells, dtype=np.int32)
+    if hasattr(dolfinx.mesh, "h"):
+        return dolfinx.mesh.h(mesh, tdim, cells)
+    cpp_mesh = getattr(mesh, "_cpp_object", getattr(mesh, "_mesh", mesh))
+    return dolfinx.cpp.mesh.h(cpp_mesh, tdim, cells)

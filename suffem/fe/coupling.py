@@ -53,6 +53,9 @@ from .flow import DarcyFlow, FlowBC, FluidProperties, UnconfinedSeepage
 from .transport import FinesTransport
 
 
+AUTO_LU_CELLS = 5000  # MechanicsSetup(solver="auto"): direct solver below this many cells
+
+
 @dataclass
 class CouplingOptions:
     transport: bool = True  # False: eroded fines leave at once (counted as outflow)
@@ -74,7 +77,7 @@ class CouplingOptions:
     stagger: bool = True  # mechanics on: iterate flow-erosion and mechanics to stagger_tol
     stagger_tol: float = 1e-6  # on the change of p'/max p', eta and the volumetric strain
     max_stagger_iterations: int = 15
-    unconfined: UnconfinedSeepage | None = None  # free surface: k_r(h_p), erosion only where saturated
+    unconfined: UnconfinedSeepage | None = None  # free surface: k_r(h_p), erosion where saturated
 
 
 @dataclass
@@ -95,7 +98,10 @@ class MechanicsSetup:
     seepage_force: bool = True  # include the pore-pressure gradient in the equilibrium
     degree: int = 2
     quadrature_degree: int = 2
-    solver: str = "lu"
+    solver: str = "auto"  # "lu" (MUMPS) below AUTO_LU_CELLS cells, else "gmres" (AMG, kept preconditioner)
+    # more SkeletonMechanics solver keywords: amg, pc_reuse, krylov_guess, linear_rtol,
+    # petsc_options, rtol, max_iterations (e.g. {"amg": "hypre"}); None: their defaults
+    solver_options: dict | None = None
 
 
 @dataclass
@@ -141,7 +147,8 @@ class SuffusionModel:
                  materials: dict | None = None):
         """materials: {cell-group name: Material or ParameterSet} for a zoned domain (then
         ``pset`` may be None; the fluid, rho_s and g must agree between zones); without it the
-        whole domain is ``pset``. Per-cell defaults of e0 and fc0 come from each zone's set."""
+        whole domain is ``pset`` (a ParameterSet, or a Material to say whether it erodes).
+        Per-cell defaults of e0 and fc0 come from each zone's set."""
         self.domain = domain
         self.options = opt = options or CouplingOptions()
         mesh = domain.mesh
@@ -152,7 +159,6 @@ class SuffusionModel:
         self.cell_volume = domain.cell_volumes(self.V0)
         self.zones = self._zones(pset, materials, erosion_law)
         self.pset = pset = self.zones[0][1].pset
-        self.law = self.zones[0][2]
         phys = pset.physical
 
         def zone_values(value_of):
@@ -233,10 +239,18 @@ class SuffusionModel:
                     "run the zoned scene without mechanics")
             from .mechanics import SkeletonMechanics
 
+            solver = mechanics.solver
+            if solver == "auto":
+                # a direct solve is fastest and surest on small meshes; its cost grows much faster
+                # than an iterative one's (minutes per factorisation at 20k cells with Debian's
+                # reference BLAS, benchmarks/README.md)
+                cells = domain.comm.allreduce(self.n_owned, op=MPI.SUM)
+                solver = "lu" if cells < AUTO_LU_CELLS else "gmres"
             self.mechanics = SkeletonMechanics(
                 domain, pset.require_mechanics(), mechanics.bcs, e0, fc0, mechanics.initial_stress,
                 degree=mechanics.degree, quadrature_degree=mechanics.quadrature_degree,
-                pore_pressure=self.flow.p, seepage_force=mechanics.seepage_force, solver=mechanics.solver)
+                pore_pressure=self.flow.p, seepage_force=mechanics.seepage_force, solver=solver,
+                **(mechanics.solver_options or {}))
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
         # compiled once: the Darcy flux and its magnitude at the cell midpoints
@@ -258,11 +272,12 @@ class SuffusionModel:
 
     def _zones(self, pset, materials, erosion_law):
         """[(local cells in DG0 order, Material, erosion law or None)], checked against the mesh."""
-        if materials is None:
+        if materials is None:  # one material everywhere: a ParameterSet, or a Material
             if pset is None:
                 raise SuffemInputError("materials: give a parameter set (pset) or materials per zone")
-            material = Material(pset)
-            return [(np.arange(self.n_local), material, erosion_law or make_erosion_law(pset))]
+            material = pset if isinstance(pset, Material) else Material(pset)
+            law = (erosion_law or make_erosion_law(material.pset)) if material.erodible else None
+            return [(np.arange(self.n_local), material, law)]
         if not materials:
             raise SuffemInputError("materials: empty; give one material per zone (cell group)")
         names = list(materials)
@@ -300,9 +315,12 @@ class SuffusionModel:
                                           op=MPI.SUM)
 
     def fines_in_skeleton(self) -> float:
-        """Integral of (1-phi) fc J over the undeformed domain [m3 (per m in 2D)]."""
-        J = 1.0 + self.volumetric_strain
-        return self._sum_owned((1.0 - self.phi.x.array) * self.fc.x.array * J)
+        """Integral of (1-phi) fc J = (1-phi0) fc0 (1 - m_e) over the undeformed domain [m3 (per m in 2D)].
+
+        From m_e (hard-case suite, issue 6): with mechanics, phi holds J of the previous stagger
+        iterate while volumetric_strain is the latest solve's, so (1-phi) fc J was off by the
+        stagger residual (fines balance errors of 1e-7 near failure)."""
+        return self._sum_owned(self.fines0 * (1.0 - self.m_e.x.array))
 
     def fines_in_suspension(self) -> float:
         if self._fines_suspended_form is None:
@@ -344,8 +362,11 @@ class SuffusionModel:
             rates = law.rates(self.speed.x.array[cells], self.p_eff[cells], self.eta[cells], M_p, phi[cells],
                               fc[cells], self.phi0[cells], self.fc0[cells], m_e=m_old[cells])
             m_new[cells] = advance_mass_loss(m_old[cells], rates, dt)
-        if self.options.unconfined is not None:  # erosion where the soil is saturated only
-            m_new = np.where(self.flow.saturated, m_new, m_old)
+        if self.options.unconfined is not None:
+            # erosion where the soil is saturated, faded out with k_r across the capillary
+            # transition: an on/off switch at h_p = 0 lets a cell flip between coupling
+            # iterations as the free surface moves by round-off, and the iteration never settles
+            m_new = m_old + self.flow.saturation_weight() * (m_new - m_old)
         # per unit initial volume: coarse and fines solids over the current volume J
         # (J = 1 without mechanics)
         fines = self.fines0 * (1.0 - m_new)
@@ -371,8 +392,12 @@ class SuffusionModel:
             converged, iterations, residual, linear, timers = self._attempt_flow(dt)
             if not converged:
                 return converged, iterations, residual, linear, timers, stagger, stagger_residual, newton
-            phi = self.phi.x.array
-            self.mechanics.set_void_ratio_and_fines(phi / (1.0 - phi), self.fc.x.array)
+            # e at the committed strain with this step's erosion, e = J_c/solids - 1: the return
+            # mapping adds the step's own volumetric increment (Eq. 20). phi/(1-phi) holds J of the
+            # previous stagger iterate, which counted that increment twice (hard-case suite, issue 6)
+            solids = self.coarse + self.fines0 * (1.0 - self.m_e.x.array)
+            e_start = (1.0 + self.volumetric_strain_committed) / solids - 1.0
+            self.mechanics.set_void_ratio_and_fines(e_start, self.fc.x.array)
             tic = time.perf_counter()
             report = self.mechanics.solve()
             timers["mechanics"] = timers.get("mechanics", 0.0) + time.perf_counter() - tic

@@ -67,15 +67,19 @@ class UnconfinedSeepage:
     """Variable-permeability treatment of a free (phreatic) surface on a fixed mesh.
 
     law "residual": k_r = 1 for h_p >= 0 falling log-linearly to ``k_residual`` over
-    ``transition`` [m] of suction; "van-genuchten": Mualem-van Genuchten with ``alpha`` [1/m]
-    and ``n``, floored at ``k_residual``. The Picard iteration relaxes log k_r by
-    ``relaxation`` and stops when the pressure changes by less than ``tolerance`` relative to
-    max |p_w| (at most ``max_iterations``; not converging is an error, never a NaN).
+    ``transition`` [m] of suction (a number, or one width per local cell in DG0 order: a width
+    of about two cell sizes keeps a cell from jumping between 1 and k_residual while the
+    iteration moves the free surface through it); "van-genuchten": Mualem-van Genuchten with
+    ``alpha`` [1/m] and ``n``, floored at ``k_residual``. The Picard iteration relaxes log k_r
+    by ``relaxation`` (halved whenever the k_r update grows, so that an oscillating free
+    surface settles; regained while it shrinks) and stops when the pressure changes by less
+    than ``tolerance`` relative to max |p_w| (at most ``max_iterations``; not converging is an
+    error, never a NaN).
     """
 
     law: str = "residual"
     k_residual: float = 1e-3
-    transition: float = 0.1  # [m]
+    transition: object = 0.1  # [m], a number or an array per cell
     alpha: float = 1.0  # [1/m]
     n: float = 2.0
     relaxation: float = 0.5
@@ -87,7 +91,8 @@ class UnconfinedSeepage:
             raise SuffemInputError(f"unconfined.law: {self.law!r} unknown; allowed: "
                                    f"{', '.join(RELATIVE_PERMEABILITY_LAWS)}")
         checks = [("k_residual", 0.0 < self.k_residual <= 1.0, "in (0, 1]"),
-                  ("transition", self.transition > 0.0, "> 0 m"), ("alpha", self.alpha > 0.0, "> 0 1/m"),
+                  ("transition", bool(np.all(np.asarray(self.transition) > 0.0)), "> 0 m"),
+                  ("alpha", self.alpha > 0.0, "> 0 1/m"),
                   ("n", self.n > 1.0, "> 1"), ("relaxation", 0.0 < self.relaxation <= 1.0, "in (0, 1]"),
                   ("tolerance", self.tolerance > 0.0, "> 0"), ("max_iterations", self.max_iterations >= 1, ">= 1")]
         for name, ok, allowed in checks:
@@ -357,6 +362,7 @@ class DarcyFlow:
         rho_g = self.fluid.rho_f * self.head_gravity
         krylov = 0
         previous = self.p.x.array.copy()
+        relaxation, last_update = opt.relaxation, np.inf
         for iteration in range(1, opt.max_iterations + 1):
             krylov += self._solve_linear()
             kr_change = 0.0
@@ -365,18 +371,25 @@ class DarcyFlow:
                 head = self._cell_pressure.x.array / rho_g
                 target = np.log(opt.relative_permeability(head))
                 log_kr = np.log(self.k_r.x.array)
-                self.k_r.x.array[:] = np.exp(log_kr + opt.relaxation * (target - log_kr))
-                kr_change = np.max(np.abs(target - log_kr), initial=0.0)
+                kr_change = self.domain.comm.allreduce(float(np.max(np.abs(target - log_kr), initial=0.0)),
+                                                       op=_mpi_max())
+                relaxation = (max(0.5 * relaxation, 0.02) if kr_change > last_update
+                              else min(1.25 * relaxation, opt.relaxation))
+                last_update = kr_change
+                self.k_r.x.array[:] = np.exp(log_kr + relaxation * (target - log_kr))
             faces_changed = self._update_seepage_faces()
             local = np.array([np.max(np.abs(self.p.x.array - previous), initial=0.0),
                               np.max(np.abs(self.p.x.array), initial=0.0), kr_change])
-            change = self.domain.comm.allreduce(local, op=_mpi_max())
+            change = np.empty_like(local)
+            self.domain.comm.Allreduce(local, change, op=_mpi_max())
             previous = self.p.x.array.copy()
             if faces_changed:
                 continue
             if self.unconfined is None:  # the pressure problem is linear once the set holds
                 break
-            if iteration > 1 and change[2] < 1e-3 and change[0] <= opt.tolerance * max(change[1], 1.0):
+            # converged on the un-relaxed update of log k_r, not on the step (a small relaxation
+            # makes the steps small long before the fixed point is reached)
+            if iteration > 1 and change[2] < 1e-7 and change[0] <= opt.tolerance * max(change[1], 1.0):
                 break
         else:
             raise RuntimeError(
@@ -387,6 +400,15 @@ class DarcyFlow:
         if self.unconfined is not None:
             self.saturated = head >= 0.0
         return krylov
+
+    def saturation_weight(self) -> np.ndarray:
+        """Per cell, 1 below the free surface falling to 0 with k_r across the transition:
+        (k_r - k_residual) / (1 - k_residual); 1 everywhere when the flow is confined [-]."""
+        if self.unconfined is None:
+            return np.ones(self.saturated.shape)
+        k_res = self.unconfined.k_residual
+        return np.clip((self.k_r.x.array - k_res) / (1.0 - k_res), 0.0, 1.0) if k_res < 1.0 else \
+            np.ones(self.saturated.shape)
 
     def _solve_linear(self) -> int:
         """Assemble and solve the linear pressure problem with the current coefficients."""

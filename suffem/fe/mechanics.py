@@ -40,8 +40,10 @@ Newton
 - A point whose return mapping fails (``info.failed``), a linear solver failure or no convergence
   in ``max_iterations`` ends the solve with ``converged = False`` (the caller cuts the step); the
   committed state is untouched and nothing becomes NaN.
-- Linear solver: direct (MUMPS where PETSc has it, else PETSc LU) by default; "gmres" with GAMG
-  and the rigid-body near-nullspace for large problems.
+- Linear solver: direct (MUMPS where PETSc has it, else PETSc LU) by default; "gmres" for large
+  problems: in 3D GAMG with the rigid-body near-nullspace on the nodal (block size 3) matrix, in
+  2D BoomerAMG, the hierarchy lagged across Newton and stagger iterations and GMRES started from
+  the previous solve's corrections (:meth:`SkeletonMechanics._make_solver`, ``_linear_solve``).
 
 Boundary conditions by facet-group name (:class:`MechanicsBC`): "pressure" (normal compressive
 traction [Pa]), "traction" (vector [Pa]), "fixed" (u = 0), "roller" (zero displacement along
@@ -81,7 +83,8 @@ from .petsc_support import has_hypre, has_mumps
 BC_KINDS = ("pressure", "traction", "fixed", "roller", "displacement")
 DIRICHLET_KINDS = ("fixed", "roller", "displacement")
 SOLVERS = ("lu", "gmres")
-AMG_TYPES = ("auto", "hypre", "gamg")  # preconditioner of "gmres"; auto: hypre where PETSc has it
+AMG_TYPES = ("auto", "hypre", "gamg", "lu")  # preconditioner of "gmres"; auto: see _make_solver
+PC_REUSE = ("none", "newton", "lagged")  # when "gmres" builds a new AMG hierarchy, see solve()
 MANDEL = 6
 SQRT2 = math.sqrt(2.0)
 RIGID_MODE_NAMES = {
@@ -253,10 +256,15 @@ class SkeletonMechanics:
 
     Options: degree (of u, 2), quadrature_degree (2), solver "lu" (MUMPS, else PETSc LU on a
     gathered copy) or "gmres" (right-preconditioned, to linear_rtol of the true residual: inexact
-    Newton; never far below the Newton tolerance) with amg "auto" (BoomerAMG where PETSc has hypre,
-    else GAMG), "hypre" or "gamg" (GAMG gets the rigid-body near-nullspace), petsc_options (extra
-    PETSc options under this solver's prefix), rtol (relative Newton residual, 1e-10),
-    max_iterations (25).
+    Newton; never far below the Newton tolerance) with amg "auto" (GAMG in 3D, BoomerAMG in 2D
+    where PETSc has hypre, else GAMG), "hypre" or "gamg" (both get the rigid-body
+    near-nullspace), pc_reuse "lagged" (default: the AMG hierarchy is kept while it works,
+    rebuilt when the iterations grow or a solve fails), "newton" (rebuilt at the first
+    iteration of each solve) or "none" (every linear solve), krylov_guess (True: GMRES starts
+    from the previous solve's corrections, least-squares scaled), petsc_options (extra PETSc
+    options under this solver's prefix, e.g. {"pc_gamg_threshold": 0.02}), rtol (relative
+    Newton residual, 1e-10), max_iterations (25). Why these defaults: :meth:`_make_solver`
+    and benchmarks/README.md.
 
     Points and cells: N = n_cells x n_qp points in cell-major order over the local cells (owned
     first, then ghosts); per-cell arrays in and out are in DG0 dof order (self.V0).
@@ -265,12 +273,18 @@ class SkeletonMechanics:
     def __init__(self, domain: Domain, par: CriticalStateParameters, bcs: list, e, fc, initial_stress, *,
                  degree: int = 2, quadrature_degree: int = 2, pore_pressure=None, seepage_force: bool = True,
                  body_force=None, solver: str = "lu", rtol: float = 1e-10, max_iterations: int = 25,
-                 linear_rtol: float = 1e-6, amg: str = "auto", petsc_options: dict | None = None):
+                 linear_rtol: float = 1e-6, amg: str = "auto", petsc_options: dict | None = None,
+                 pc_reuse: str = "lagged", krylov_guess: bool = True):
         _check_option("degree", isinstance(degree, (int, np.integer)) and degree >= 1, "an integer >= 1", degree)
         _check_option("quadrature_degree", isinstance(quadrature_degree, (int, np.integer))
                       and quadrature_degree >= 1, "an integer >= 1", quadrature_degree)
         _check_option("solver", solver in SOLVERS, f"one of {', '.join(SOLVERS)}", solver)
         _check_option("amg", amg in AMG_TYPES, f"one of {', '.join(AMG_TYPES)}", amg)
+        _check_option("pc_reuse", pc_reuse in PC_REUSE, f"one of {', '.join(PC_REUSE)}", pc_reuse)
+        _check_option("krylov_guess", isinstance(krylov_guess, (bool, np.bool_)), "True or False", krylov_guess)
+        _check_option("linear_rtol", _is_number(linear_rtol) and 0.0 < linear_rtol < 1.0, "in (0, 1)", linear_rtol)
+        _check_option("petsc_options", petsc_options is None or isinstance(petsc_options, dict),
+                      "a dict of PETSc options (without the leading '-') or None", petsc_options)
         _check_option("rtol", _is_number(rtol) and 0.0 < rtol < 1.0, "in (0, 1)", rtol)
         _check_option("max_iterations", isinstance(max_iterations, (int, np.integer)) and max_iterations >= 1,
                       "an integer >= 1", max_iterations)
@@ -378,6 +392,13 @@ class SkeletonMechanics:
         self._near_nullspace = None
         self.linear_iteration_history = []  # Krylov iterations of every linear solve
         self.solver = solver
+        self.pc_reuse, self.krylov_guess = pc_reuse, bool(krylov_guess)
+        self.preconditioner_setups = 0  # AMG hierarchies built ("gmres"; factorisations for "lu")
+        self._pc_reference_iterations = None  # Krylov iterations per decade after the last set-up
+        self._pc_fresh, self._pc_excess = (0.0, 0), 0.0  # (seconds, iterations) of that solve; lag cost
+        self._pc_stale = True  # build a new hierarchy at the next linear solve
+        self._corrections, self._previous_corrections = [], []  # Newton corrections: Krylov guesses
+        self._Jg = None
         self.ksp = self._make_solver(solver, amg, petsc_options)
         self.set_time(0.0)
 
@@ -550,10 +571,43 @@ class SkeletonMechanics:
                 f"'displacement', axis=..., point=(...)) at single nodes")
 
     def _make_solver(self, solver: str, amg: str, petsc_options=None):
+        """The KSP of J du = b.
+
+        "lu": MUMPS where PETSc has it (else PETSc LU on a gathered copy), a new factorisation at
+        every Newton iteration. With Debian's reference BLAS MUMPS is slow on 3D P2 problems
+        (~130 s per factorisation at 100k dofs; ~23 s with OpenBLAS): use "gmres" for them.
+
+        "gmres": right-preconditioned GMRES(300) to linear_rtol of the true residual (inexact
+        Newton), preconditioned by algebraic multigrid of the tangent itself. The matrix has
+        block size gdim (DOLFINx sets it for the blocked P2 space), so both AMGs see nodes, and it
+        carries the rigid-body near-nullspace. amg "auto" is GAMG where the mesh is 3D, else
+        BoomerAMG where PETSc has hypre, else GAMG. Measured on a plastic tangent of the 3D
+        cylinder (24k cells, 105k dofs; benchmarks/README.md): smoothed-aggregation GAMG with the
+        six rigid-body modes, threshold 0.05 and Chebyshev/Jacobi level smoothing converged in
+        115-125 iterations at less than half of BoomerAMG's cost per iteration (BoomerAMG,
+        strong threshold 0.5-0.7, HMIS, ext+i: 64-83 iterations, but its scalar coarsening of
+        the vector problem makes each one expensive; aggressive coarsening: 143 iterations;
+        with nodal coarsening, pc_hypre_boomeramg_nodal_coarsen 6, the set-up had not finished
+        after 100 s). Plain GAMG (PETSc's defaults) had stalled in an earlier session on the
+        previous, non-extruded mesh; with these options it converged on every plastic step
+        measured (threshold 0.01: 122 iterations, 0.05: 115 with a cheaper set-up), while SOR
+        level smoothing failed (DIVERGED_PC_FAILED). In 2D BoomerAMG is kept (the earlier
+        choice, not re-measured). How often the hierarchy is rebuilt: ``pc_reuse``, see
+        :meth:`_linear_solve`. Lagged GAMG with the Krylov guess took 2.4 times less CPU per
+        coupled step than the previous default (BoomerAMG rebuilt for every solve, zero guess).
+
+        amg "lu": GMRES preconditioned by a MUMPS factorisation of an earlier tangent, kept while
+        it pays (``pc_reuse``): 1-2 Krylov iterations per Newton iteration on the coarse
+        cylinder. Not the default: with Debian's reference BLAS one factorisation of the
+        24k-cell cylinder costs minutes (the first coupled step took over 350 s of CPU) and
+        about 3 GB; see benchmarks/README.md for it with OpenBLAS.
+        """
+        self.amg = None
         ksp = PETSc.KSP().create(self.comm)
         ksp.setOptionsPrefix(f"suffem_mechanics_{id(self)}_")
         ksp.setOperators(self.A)
         pc = ksp.getPC()
+        options = PETSc.Options(ksp.getOptionsPrefix())
         if solver == "lu":
             ksp.setType("preonly")
             if has_mumps():
@@ -562,7 +616,6 @@ class SkeletonMechanics:
             else:
                 # PETSc's own LU, on a gathered copy (works for any matrix type and rank count)
                 pc.setType("redundant")
-                options = PETSc.Options(ksp.getOptionsPrefix())
                 options["redundant_pc_type"] = "lu"
         else:
             # right preconditioning: the tolerance applies to the true residual of J du = b
@@ -571,22 +624,36 @@ class SkeletonMechanics:
             ksp.setPCSide(PETSc.PC.Side.RIGHT)
             ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
             ksp.setTolerances(rtol=self.linear_rtol, atol=0.0, max_it=5000)
+            ksp.setConvergenceHistory(length=5001, reset=True)  # for the rebuild test of pc_reuse
+            # DOLFINx (0.5 and later) creates the matrix of the blocked space with block size gdim,
+            # so GAMG aggregates nodes and the near-nullspace has gdim components per node
             self._near_nullspace = self._rigid_body_nullspace()
             self.A.setNearNullSpace(self._near_nullspace)
-            use_hypre = amg == "hypre" or (amg == "auto" and has_hypre())
-            if use_hypre:
-                # BoomerAMG copes with the plastic tangent (nearly isochoric flow, soft in shear):
-                # 40-90 iterations where GAMG needed 250-1000+ on a 20k-cell cylinder
+            if amg == "auto":
+                amg = "gamg" if self.gdim == 3 or not has_hypre() else "hypre"
+            self.amg = amg
+            if amg == "lu":
+                # a lagged LU factorisation (MUMPS where PETSc has it) of an earlier tangent
+                pc.setType("lu")
+                if has_mumps():
+                    pc.setFactorSolverType("mumps")
+            elif amg == "hypre":
+                # BoomerAMG copes with the 2D plastic tangent (nearly isochoric flow, soft in shear)
                 pc.setType("hypre")
                 pc.setHYPREType("boomeramg")
-                options = PETSc.Options(ksp.getOptionsPrefix())
                 options["pc_hypre_boomeramg_strong_threshold"] = 0.7
                 options["pc_hypre_boomeramg_coarsen_type"] = "HMIS"
                 options["pc_hypre_boomeramg_interp_type"] = "ext+i"
             else:
-                pc.setType("gamg")  # uses the rigid-body near-nullspace
+                # smoothed aggregation with the rigid-body near-nullspace (set on A above)
+                pc.setType("gamg")
+                options["pc_gamg_type"] = "agg"
+                options["pc_gamg_agg_nsmooths"] = 1
+                options["pc_gamg_threshold"] = 0.05
+                options["mg_levels_ksp_type"] = "chebyshev"
+                options["mg_levels_pc_type"] = "jacobi"
+                options["mg_levels_ksp_chebyshev_esteig_steps"] = 10
         if petsc_options:
-            options = PETSc.Options(ksp.getOptionsPrefix())
             for key, value in petsc_options.items():
                 options[key] = value
         ksp.setFromOptions()
@@ -667,10 +734,18 @@ class SkeletonMechanics:
         MAX_BACKTRACKS times) before the solve gives up: an overshooting early iterate should not
         cut the step when the solution itself is admissible. Near the solution full steps are
         taken, so the convergence stays quadratic.
+
+        Linear solves of "gmres" (:meth:`_linear_solve`): the AMG hierarchy is rebuilt per
+        ``pc_reuse``; GMRES always solves with the current tangent, so a lagged hierarchy costs
+        iterations, never accuracy. With ``krylov_guess`` Newton iteration k starts GMRES from
+        correction k of the previous solve, scaled by its least-squares factor: the stagger
+        iterations repeat nearly the same solve, and successive steps take similar increments.
         """
         tic_all = time.perf_counter()
         sec = {k: 0.0 for k in self.timings}
         self._trial = None
+        if self._corrections:  # the last solve's corrections: Krylov guesses for this one's
+            self._previous_corrections, self._corrections = self._corrections, []
         self.u.x.array[:] = self._u_committed
         x = compat.petsc_vector(self.u)
         du = compat.petsc_vector(self._du)
@@ -722,17 +797,13 @@ class SkeletonMechanics:
             sec["assembly"] += time.perf_counter() - tic
 
             tic = time.perf_counter()
-            self.ksp.setOperators(self.A)
-            if self.solver == "gmres":
-                # no need to solve J du = b far below the Newton tolerance (the last iterations)
-                self.ksp.setTolerances(rtol=self.linear_rtol, atol=1e-2 * self.rtol * ref, max_it=5000)
-            self.ksp.solve(self._b, du)
-            reason = self.ksp.getConvergedReason()
+            # no need to solve J du = b far below the Newton tolerance (the last iterations)
+            reason, its, finite = self._linear_solve(du, iterations, atol=1e-2 * self.rtol * ref)
             sec["solve"] += time.perf_counter() - tic
-            linear_iterations += self.ksp.getIterationNumber()
-            self.linear_iteration_history.append(self.ksp.getIterationNumber())
+            linear_iterations += its
+            self.linear_iteration_history.append(its)
             iterations += 1
-            if reason < 0 or not np.all(np.isfinite(du.array_r)):
+            if reason < 0 or not finite:
                 report = NewtonReport(False, iterations, residuals,
                                       reason=f"the linear solver failed (PETSc reason {reason})")
                 break
@@ -755,6 +826,86 @@ class SkeletonMechanics:
         report.backtracks = backtracks
         report.linear_iterations = linear_iterations
         return report
+
+    def _linear_solve(self, du, k: int, atol: float):
+        """Solve J du = b (self.A, self._b) at Newton iteration k: (PETSc reason, Krylov
+        iterations, du finite on every rank).
+
+        "gmres" with pc_reuse "none" builds a new AMG hierarchy for every solve; "newton" at the
+        first iteration of each :meth:`solve` only; "lagged" (the default) keeps it across
+        iterations, stagger iterations and steps while it pays: it is rebuilt once the time
+        spent in Krylov iterations beyond the rate (iterations per decade of residual reduction)
+        of the solve right after the last set-up exceeds the set-up's own cost (the fresh solve
+        less its iterations), which adapts the rebuilds to AMG (cheap set-up) and to a lagged LU
+        factorisation (amg="lu": expensive set-up, one iteration when fresh); a solve that fails
+        with a lagged hierarchy is repeated at once with a new one (so a lagged hierarchy never
+        makes a step fail that a fresh one would solve). Timings are the maximum over the ranks,
+        so every rank takes the same decision. The plastic tangent changes little from one
+        Newton iteration, stagger iteration or step to the next, so most set-ups are saved for
+        a few more iterations (see benchmarks/README.md).
+        """
+        ksp = self.ksp
+        ksp.setOperators(self.A)
+        if self.solver == "lu":
+            ksp.solve(self._b, du)
+            self.preconditioner_setups += 1
+            finite = self.comm.allreduce(bool(np.all(np.isfinite(du.array_r))), op=MPI.LAND)
+            return ksp.getConvergedReason(), ksp.getIterationNumber(), finite
+        ksp.setTolerances(rtol=self.linear_rtol, atol=atol, max_it=5000)
+        pc = ksp.getPC()
+        fresh = self.pc_reuse == "none" or self._pc_stale or (self.pc_reuse == "newton" and k == 0)
+        total = 0
+        while True:
+            pc.setReusePreconditioner(not fresh)
+            ksp.setInitialGuessNonzero(self._initial_guess(du, k))
+            tic = time.perf_counter()
+            ksp.solve(self._b, du)
+            elapsed = self.comm.allreduce(time.perf_counter() - tic, op=MPI.MAX)  # one decision everywhere
+            reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
+            total += its
+            self.preconditioner_setups += int(fresh)
+            finite = self.comm.allreduce(bool(np.all(np.isfinite(du.array_r))), op=MPI.LAND)
+            if (reason > 0 and finite) or fresh:
+                break
+            fresh = True  # the lagged hierarchy failed: once more with a new one
+        # iterations per decade of residual reduction: a Krylov guess shortens a solve without
+        # saying anything about the hierarchy
+        history = ksp.getConvergenceHistory()
+        decades = (math.log10(history[0] / history[-1]) if len(history) > 1 and history[-1] > 0.0
+                   and history[0] > history[-1] else 0.0)
+        if fresh:
+            # no rate from a solve the Krylov guess had already done: take the next one's
+            self._pc_reference_iterations = its / max(decades, 1.0) if its else None
+            self._pc_fresh = (elapsed, its)
+            self._pc_excess, self._pc_stale = 0.0, False
+        elif self._pc_reference_iterations is None:
+            self._pc_reference_iterations = its / max(decades, 1.0)
+        else:
+            # the time the lagged hierarchy has cost so far in iterations beyond the fresh rate,
+            # against what a new set-up costs (the fresh solve less its iterations)
+            per_iteration = elapsed / max(its, 1)
+            setup = max(self._pc_fresh[0] - self._pc_fresh[1] * per_iteration, 0.0)
+            self._pc_excess += max(its - self._pc_reference_iterations * max(decades, 1.0), 0.0) * per_iteration
+            self._pc_stale = self._pc_excess > setup  # this one converged; rebuild for the next
+        if reason > 0 and finite and self.krylov_guess:
+            self._corrections.append(du.copy())
+        return reason, total, finite
+
+    def _initial_guess(self, du, k: int) -> bool:
+        """Put alpha g into du, g the previous solve's correction k and alpha = argmin ||b - alpha
+        J g||; True when that lowers the residual below ||b||, else False (GMRES starts from 0)."""
+        if not self.krylov_guess or k >= len(self._previous_corrections):
+            return False
+        g = self._previous_corrections[k]
+        if self._Jg is None:
+            self._Jg = self._b.duplicate()
+        self.A.mult(g, self._Jg)
+        gg, bg = self._Jg.dot(self._Jg), self._Jg.dot(self._b)
+        if not (gg > 0.0 and bg > 0.0 and math.isfinite(bg / gg)):
+            return False
+        g.copy(du)
+        du.scale(bg / gg)
+        return True
 
     def _return_map(self, sec):
         """Strain of the current u at the points, then the stress update from the committed state."""

@@ -1,7 +1,8 @@
 """Results of a finite-element run: an XDMF time series for ParaView and a CSV of integrals.
 
 The XDMF file holds p_w and head (P1), q_w, phi, fc, m_e, K (DG0, cell data)
-and c; the CSV a row per accepted step with the fines and water balances.
+and c; with a free surface k_r; with mechanics the displacement (P1), p' and q
+(DG0). The CSV has a row per accepted step with the fines and water balances.
 Files are written collectively (XDMF) or by rank 0 only (CSV).
 """
 from __future__ import annotations
@@ -36,10 +37,23 @@ class XdmfSeries:
         self.fields = [flow.p, self.head, model.q_cell, model.phi, model.fc, model.m_e, self.conductivity]
         if model.transport is not None:
             self.fields.append(model.transport.c)
+        if flow.unconfined is not None:
+            self.fields.append(flow.k_r)
+        self.displacement = None
+        if model.mechanics is not None:
+            # XDMF holds fields of the mesh's own degree: u (P2) is written interpolated to P1
+            V1 = compat.function_space(mesh, "P", 1, shape=(model.domain.gdim,))
+            self.displacement = dolfinx.fem.Function(V1, name="displacement")
+            self.p_eff = dolfinx.fem.Function(model.V0, name="mean_effective_stress")
+            self.q_dev = dolfinx.fem.Function(model.V0, name="deviator_stress")
+            self.fields += [self.displacement, self.p_eff, self.q_dev]
 
     def write(self, t: float) -> None:
         self.head.interpolate(self._head_expr)
         self.conductivity.interpolate(self._conductivity_expr)
+        if self.displacement is not None:
+            self.displacement.interpolate(self.model.mechanics.u)
+            self.p_eff.x.array[:], self.q_dev.x.array[:] = self.model.mechanics.cell_invariants()
         for f in self.fields:
             self.file.write_function(f, t)
 

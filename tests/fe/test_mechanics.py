@@ -16,6 +16,7 @@ from suffem.errors import SuffemInputError
 from suffem.fe import compat
 from suffem.fe.domain import Domain, _tag_boundary, box, rectangle
 from suffem.fe.mechanics import MechanicsBC, SkeletonMechanics
+from suffem.fe.petsc_support import has_hypre
 from suffem.geometry import build_domain
 from suffem.parameters import load_parameter_set
 from suffem.triaxial import drained_triaxial
@@ -205,6 +206,71 @@ def test_iterative_solver_reaches_the_direct_solution(par, amg):
         assert report.converged and report.iterations <= 8, report
         u[solver] = model.u.x.array.copy()
     assert np.abs(u["gmres"] - u["lu"]).max() < 1e-8 * np.abs(u["lu"]).max()
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("amg", ["gamg", "hypre", "lu"])
+def test_lagged_amg_and_krylov_guess_follow_the_direct_solution_step_by_step(par, amg):
+    """pc_reuse="lagged" (one AMG set-up kept across Newton iterations and steps) and
+    krylov_guess reach the LU solution of every one of three plastic steps to 1e-8; a repeated
+    solve (reject, solve again: what a stagger iteration does) starts GMRES from the last
+    corrections and needs at most half the Krylov iterations (measured 35 % serial, 43 % on 2
+    ranks: the later corrections were solved to linear_rtol only, so GMRES still has a decade to
+    gain, and a lagged hierarchy may serve one solve and a fresh one the other). amg="lu"
+    (a lagged factorisation as the preconditioner) refactorises less often than it solves.
+    Marked mpi: under mpirun -n 2 too."""
+    if amg == "hypre" and not has_hypre():
+        pytest.skip("PETSc without hypre")
+    domain = box(L, L, L, 2, 2, 2)
+    bcs = [MechanicsBC("bottom", "fixed"), MechanicsBC("sides", "pressure", SIGMA3),
+           MechanicsBC("top", "displacement", axis=2, value=lambda t: -1e-3 * L * t)]
+    lu = SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC, solver="lu")
+    it = SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC, solver="gmres", amg=amg)
+    assert it.pc_reuse == "lagged" and it.krylov_guess and it.A.getBlockSize() == 3
+    for step in (1, 2, 3):
+        for model in (lu, it):
+            model.set_time(step)
+            report = model.solve()
+            assert report.converged, report.reason
+        if step == 3:  # a repeated solve from the same committed state
+            first = report.linear_iterations
+            it.restore()
+            again = it.solve()
+            assert again.converged and again.iterations == report.iterations
+            if amg != "lu":
+                assert again.linear_iterations <= 0.5 * first, (again.linear_iterations, first)
+        ref = lu.u.x.array
+        assert np.abs(it.u.x.array - ref).max() < 1e-8 * np.abs(ref).max()
+        lu.commit()
+        it.commit()
+    assert it.last_info.plastic.all()
+    # every set-up serves at least two solves (when to rebuild depends on measured times)
+    assert it.preconditioner_setups <= (len(it.linear_iteration_history) + 1) / 2
+
+
+def test_every_solve_gets_a_new_hierarchy_without_reuse(par):
+    """pc_reuse="none": one AMG set-up per linear solve; "newton": at least one per Newton solve,
+    "lagged" at most one per two linear solves (when to rebuild depends on measured times); all
+    reach the same displacement (1e-8), as the hierarchy only preconditions."""
+    domain = box(L, L, L, 2, 2, 2)
+    bcs = [MechanicsBC("bottom", "fixed"), MechanicsBC("sides", "pressure", SIGMA3),
+           MechanicsBC("top", "displacement", axis=2, value=lambda t: -2e-3 * L * t)]
+    u, setups, solves = {}, {}, {}
+    for reuse in ("none", "newton", "lagged"):
+        model = SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC, solver="gmres", pc_reuse=reuse,
+                                  krylov_guess=False)
+        for step in (1, 2):
+            model.set_time(step)
+            assert model.solve().converged
+            model.commit()
+        u[reuse], setups[reuse] = model.u.x.array.copy(), model.preconditioner_setups
+        solves[reuse] = len(model.linear_iteration_history)
+    assert setups["none"] == solves["none"] == 10
+    assert 2 <= setups["newton"] < solves["newton"] and 1 <= setups["lagged"] <= (solves["lagged"] + 1) / 2
+    for reuse in ("none", "newton"):
+        assert np.abs(u[reuse] - u["lagged"]).max() < 1e-8 * np.abs(u["lagged"]).max()
+    with pytest.raises(SuffemInputError, match="pc_reuse"):
+        SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC, solver="gmres", pc_reuse="sometimes")
 
 
 def test_a_step_too_large_is_reported_not_nan_and_a_smaller_one_follows(par):

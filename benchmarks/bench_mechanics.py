@@ -1,0 +1,266 @@
+"""Benchmark (not a test): coupled steps of the 3D triaxial cylinder with skeleton mechanics.
+
+The model is the one of demos/fe_triaxial_cylinder.py (``sample_model``: 100 x 100 mm
+cylinder, hk-cdg-lab, sigma3 = 50 kPa, q as the initial stress, staged upward seepage), with
+q = 150 kPa by default: every quadrature point is on the yield surface, so every Newton step is
+plastic (non-symmetric consistent tangent). The mechanics solver is chosen here (the demo uses
+the MechanicsSetup default); everything else is the demo's model.
+
+Per coupled step: wall time, its split (return mapping + tangent, strain evaluation, scatter to
+the quadrature functions, assembly, linear solve, flow, erosion, transport, the rest), stagger
+iterations, Newton iterations, Krylov iterations per Newton iteration and AMG set-ups.
+
+    python benchmarks/bench_mechanics.py                  # ~24k cells (size 0.00625 m), 3 steps
+    mpirun -n 2 python benchmarks/bench_mechanics.py      # 2 ranks (as root: OMPI_ALLOW_RUN_AS_ROOT=1
+                                                          #   OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1, --oversubscribe)
+    python benchmarks/bench_mechanics.py --quick          # 3 456 cells, 2 steps: a minute
+    python benchmarks/bench_mechanics.py --pc-reuse none --no-krylov-guess --amg hypre   # the old default
+
+Rank 0 prints a table and merges its numbers into benchmarks/results/mechanics.json under
+"ranks" -> "<number of ranks>" -> "<label>" (the label names the size and the solver settings),
+so serial and parallel runs and solver variants end up in one file. Timings on several ranks are
+the maximum over the ranks.
+"""
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import logging
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+logging.disable(logging.INFO)  # the JIT's INFO lines
+
+import dolfinx  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import demos.fe_triaxial_cylinder as demo  # noqa: E402
+from suffem.fe import compat  # noqa: E402
+from suffem.fe.coupling import MechanicsSetup  # noqa: E402
+from suffem.schedules import staged_gradient_schedule  # noqa: E402
+
+COMM = MPI.COMM_WORLD
+OUT = Path(__file__).parent / "results" / "mechanics.json"
+LOAD_AT_START = os.getloadavg()[0]
+MECH_PARTS = ("return_mapping", "strain", "scatter", "assembly", "solve")
+COLUMNS = [("wall", "step s"), ("cpu", "cpu s"), ("return_mapping", "rm+tan"), ("strain", "strain"),
+           ("scatter", "scatter"),
+           ("assembly", "assemb"), ("solve", "solve"), ("flow", "flow"), ("erosion", "eros"),
+           ("transport", "transp"), ("other", "other")]
+
+
+def say(*args):
+    if COMM.rank == 0:
+        print(*args, flush=True)
+
+
+def reduce_max(row: dict) -> dict:
+    """Max over the ranks of every timing (the slowest rank sets the pace)."""
+    keys = sorted(row)
+    local, out = np.array([row[k] for k in keys], dtype=float), np.empty(len(keys))
+    COMM.Allreduce(local, out, op=MPI.MAX)
+    return dict(zip(keys, map(float, out)))
+
+
+def build_model(args):
+    options = {"amg": args.amg, "pc_reuse": args.pc_reuse, "krylov_guess": not args.no_krylov_guess}
+    if args.linear_rtol is not None:
+        options["linear_rtol"] = args.linear_rtol
+    if args.petsc_option:
+        options["petsc_options"] = dict(item.split("=", 1) for item in args.petsc_option)
+    if args.solver == "lu":
+        options = {}
+    # the demo builds MechanicsSetup(bcs, initial, seepage_force=...); give it our solver
+    demo.MechanicsSetup = functools.partial(MechanicsSetup, solver=args.solver, solver_options=options)
+    try:
+        return demo.sample_model(args.q * 1e3, args.size, staged_gradient_schedule(300 * 60.0)), options
+    finally:
+        demo.MechanicsSetup = MechanicsSetup
+
+
+def timed_step(model):
+    m = model.mechanics
+    before = dict(m.timings)
+    n_lin, setups = len(m.linear_iteration_history), m.preconditioner_setups
+    COMM.Barrier()
+    tic, cpu = time.perf_counter(), time.process_time()
+    report = model.step()
+    wall, cpu = time.perf_counter() - tic, time.process_time() - cpu
+    row = {"wall": wall, "cpu": cpu}
+    for k in MECH_PARTS:
+        row[k] = m.timings[k] - before[k]
+    for k in ("flow", "erosion", "transport"):
+        row[k] = report.seconds.get(k, 0.0)
+    row["mechanics"] = report.seconds.get("mechanics", 0.0)
+    row["other"] = wall - sum(row[k] for k in MECH_PARTS + ("flow", "erosion", "transport"))
+    linear = m.linear_iteration_history[n_lin:]
+    info = {"t_s": report.t, "dt_s": report.dt, "rejections": report.rejections,
+            "stagger_iterations": report.stagger_iterations, "stagger_residual": report.stagger_residual,
+            "newton_iterations": report.newton_iterations, "linear_solves": len(linear),
+            "krylov_iterations": int(sum(linear)), "krylov_per_solve": linear,
+            "preconditioner_setups": m.preconditioner_setups - setups,
+            "plastic_fraction": float(COMM.allreduce(int(np.count_nonzero(m.last_info.plastic[: m.n_owned_points])))
+                                      / COMM.allreduce(m.n_owned_points))}
+    return reduce_max(row), info
+
+
+def solver_settings(model, options, args):
+    m = model.mechanics
+    ksp, pc = m.ksp, m.ksp.getPC()
+    settings = {"solver": args.solver, "ksp": ksp.getType(), "pc": pc.getType(), "options": options,
+                "linear_rtol": m.linear_rtol, "newton_rtol": m.rtol, "matrix_block_size": m.A.getBlockSize()}
+    if args.solver == "gmres":
+        settings.update(amg=m.amg, pc_reuse=m.pc_reuse, krylov_guess=m.krylov_guess,
+                        gmres_restart=300)  # set in SkeletonMechanics._make_solver
+    prefix = ksp.getOptionsPrefix()
+    petsc = PETSc.Options(prefix).getAll()
+    settings["petsc_options"] = {k: v for k, v in petsc.items()}
+    return settings
+
+
+def blas_in_use() -> str:
+    """"openblas" when this process has OpenBLAS loaded (e.g. LD_LIBRARY_PATH=.../openblas-pthread),
+    else "reference" (Debian's default libblas3): MUMPS's factorisation time depends on it."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return "unknown"
+    return "openblas" if "openblas" in maps else "reference"
+
+
+def label_of(args) -> str:
+    parts = [f"size={args.size:g}", f"q={args.q:g}", args.solver]
+    if blas_in_use() == "openblas":
+        parts.append("openblas")
+    if args.solver == "gmres":
+        parts += [f"amg={args.amg}", f"pc-reuse={args.pc_reuse}"]
+        if args.no_krylov_guess:
+            parts.append("no-guess")
+        if args.linear_rtol is not None:
+            parts.append(f"linear-rtol={args.linear_rtol:g}")
+        parts += args.petsc_option or []
+    return "+".join(parts)
+
+
+def print_table(label, cells, dofs, result):
+    say(f"\n3D cylinder, {cells} cells, {dofs} displacement dofs, {COMM.size} rank(s), {label}")
+    say("seconds per coupled step (max over ranks); shares in % of the step below")
+    head = f"{'step':>5s} " + " ".join(f"{h:>7s}" for _, h in COLUMNS)
+    head += f" {'stag':>4s} {'newt':>4s} {'kry/nt':>7s} {'setup':>5s} {'plast':>5s}"
+    say(head)
+    rows = [("warm", result["warmup_step"])] + [(str(i + 1), s) for i, s in enumerate(result["steps"])]
+    for name, s in rows:
+        sec = s["seconds"]
+        per = s["krylov_iterations"] / max(s["linear_solves"], 1)
+        say(f"{name:>5s} " + " ".join(f"{sec[k]:7.2f}" for k, _ in COLUMNS)
+            + f" {s['stagger_iterations']:4d} {s['newton_iterations']:4d} {per:7.1f}"
+            + f" {s['preconditioner_setups']:5d} {s['plastic_fraction']:5.2f}")
+    m, sh, n = result["mean_s"], result["shares"], result["mean_counts"]
+    say(f"{'mean':>5s} " + " ".join(f"{m[k]:7.2f}" for k, _ in COLUMNS)
+        + f" {n['stagger_iterations']:4.1f} {n['newton_iterations']:4.1f} {n['krylov_per_newton']:7.1f}"
+        + f" {n['preconditioner_setups']:5.1f}")
+    say(f"{'%':>5s} " + " ".join(f"{'':7s}" if k in ("wall", "cpu") else f"{100 * sh[k]:7.1f}" for k, _ in COLUMNS))
+    say("  rm+tan = return mapping and consistent tangent (stress_update), strain = the strain Expression,")
+    say("  scatter = state -> quadrature functions, assemb = residual + Jacobian + lifting, solve = linear solve")
+    say("  (AMG set-up included); stag = stagger iterations, newt = Newton iterations (summed over them),")
+    say("  kry/nt = Krylov iterations per Newton iteration, setup = AMG set-ups (factorisations for lu),")
+    say("  plast = plastic fraction of the points in the last return mapping. Mean over the timed steps.")
+    say(f"  peak memory {result['max_rss_MB_per_rank']:.0f} MB per rank (max)")
+    say(f"  build {result['build_s']:.1f} s; load average {result['machine']['load_average_1min']['start']:.2f} at "
+        f"start, {result['machine']['load_average_1min']['end']:.2f} at the end, on {os.cpu_count()} CPUs")
+
+
+def write_json(path: Path, label, result):
+    if COMM.rank != 0:
+        return
+    data = {}
+    if path.exists():
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            print(f"{path}: not JSON, starting it anew", file=sys.stderr)
+    data["problem"] = ("3D triaxial cylinder of demos/fe_triaxial_cylinder.py (sample_model): 100 x 100 mm, "
+                       "hk-cdg-lab, sigma3 50 kPa, q as the initial stress, staged seepage, vector P2 "
+                       "displacement, quadrature degree 2, coupled flow-erosion-transport + mechanics, staggered")
+    data.setdefault("ranks", {}).setdefault(str(COMM.size), {})[label] = result
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    print(f"wrote {path}", flush=True)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--size", type=float, default=0.00625, help="mesh size [m] (0.00625: 24 336 cells)")
+    parser.add_argument("--steps", type=int, default=3, help="timed coupled steps after the warm-up step")
+    parser.add_argument("--quick", action="store_true", help="size 0.0125 m (3 456 cells), 2 steps")
+    parser.add_argument("--q", type=float, default=150.0, help="deviator stress [kPa] (100 or 150: plastic)")
+    parser.add_argument("--solver", choices=["gmres", "lu"], default="gmres")
+    parser.add_argument("--amg", choices=["auto", "hypre", "gamg", "lu"], default="auto")
+    parser.add_argument("--pc-reuse", choices=["none", "newton", "lagged"], default="lagged")
+    parser.add_argument("--no-krylov-guess", action="store_true", help="GMRES starts from zero")
+    parser.add_argument("--linear-rtol", type=float, default=None)
+    parser.add_argument("--petsc-option", action="append", metavar="KEY=VALUE",
+                        help="extra PETSc option of the mechanics KSP (without '-'), repeatable")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.size, args.steps = 0.0125, 2
+
+    label = label_of(args)
+    say(f"{COMM.size} rank(s); DOLFINx {dolfinx.__version__}; load average {LOAD_AT_START:.2f} on "
+        f"{os.cpu_count()} CPUs; OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; {label}")
+    tic = time.perf_counter()
+    model, options = build_model(args)
+    build = COMM.allreduce(time.perf_counter() - tic, op=MPI.MAX)
+    m = model.mechanics
+    cells = COMM.allreduce(compat.num_owned_cells(model.domain.mesh), op=MPI.SUM)
+    dofs = m.V.dofmap.index_map.size_global * m.V.dofmap.index_map_bs
+    say(f"{cells} cells, {dofs} dofs, built in {build:.1f} s; warm-up step ...")
+    warm = timed_step(model)
+    steps = []
+    for i in range(args.steps):
+        say(f"step {i + 1}/{args.steps} ...")
+        steps.append(timed_step(model))
+    rows = [r for r, _ in steps]
+    infos = [i for _, i in steps]
+    mean = {k: statistics.fmean(r[k] for r in rows) for k in rows[0]}
+    shares = {k: mean[k] / mean["wall"] for k in mean if k not in ("wall", "cpu")}
+    shares["return_mapping_and_tangent"] = shares["return_mapping"]
+    counts = {k: statistics.fmean(i[k] for i in infos)
+              for k in ("stagger_iterations", "newton_iterations", "linear_solves", "krylov_iterations",
+                        "preconditioner_setups", "rejections")}
+    counts["krylov_per_newton"] = counts["krylov_iterations"] / max(counts["linear_solves"], 1e-300)
+    result = {
+        "cells": cells, "dofs": dofs, "ranks": COMM.size, "size_m": args.size, "q_kPa": args.q,
+        "build_s": build,
+        "solver": solver_settings(model, options, args),
+        "warmup_step": {"seconds": warm[0], **warm[1]},
+        "steps": [{"seconds": r, **i} for r, i in steps],
+        "mean_s": mean, "median_s": {k: statistics.median(r[k] for r in rows) for k in rows[0]},
+        "shares": shares, "mean_counts": counts,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "dolfinx": dolfinx.__version__,
+                    "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
+                    "blas": blas_in_use(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                    # a shared machine: the 1-min load average before and after the run
+                    "load_average_1min": {"start": LOAD_AT_START, "end": os.getloadavg()[0]}},
+    }
+    import resource
+
+    result["max_rss_MB_per_rank"] = COMM.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                                                   op=MPI.MAX)
+    print_table(label, cells, dofs, result)
+    write_json(args.out, label, result)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,327 @@
+"""Scene files: one TOML file says what a finite-element run is, and only that physics is built.
+
+A scene names a mesh (a generator of ``suffem mesh`` with its parameters, or a .msh file with
+named physical groups), a material per zone, the physics switches, the initial state, the
+boundary conditions by physical-group name, time functions, solver options and outputs.
+``read_scene`` checks every key, value and cross-reference that needs no mesh and returns a
+plain dict with defaults filled in; ``suffem.fe.scene_model.check_against_mesh`` then checks
+the group names against the mesh. Errors name the key and what is allowed.
+
+Times: every time in a scene (the end, step sizes, output interval, schedule times) is in
+``time.unit`` (s, min, h or d). Stresses carry kPa in the key name; lengths are in m.
+The shipped scenes in ``scenes/`` show every section; ``suffem check SCENE`` validates one.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .config import REQUIRED, Key, load_toml, validate
+from .errors import SuffemInputError
+from .units import si_factor
+
+PHYSICS_SWITCHES = ("flow", "erosion", "transport", "mechanics", "gravity", "unconfined")
+FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux")
+MECHANICS_BC_KINDS = ("pressure", "fixed", "roller", "displacement")
+SCHEDULE_KINDS = ("constant", "table", "staged")
+STRESS_KINDS = ("uniform", "triaxial", "geostatic")
+RANDOM_QUANTITIES = ("e0", "fc0")
+
+SCHEMA = {
+    "title": Key("string", default=""),
+    "mesh": {
+        "generator": Key("string", default="", help="a generator of `suffem mesh list`"),
+        "file": Key("string", default="", help="a .msh file with named physical groups (relative to the scene)"),
+        "parameters": Key("table", default={}, help="the generator's parameters (suffem mesh NAME --help)"),
+    },
+    "physics": {name: Key("bool", default=default) for name, default in (
+        ("flow", True), ("erosion", True), ("transport", True), ("mechanics", False),
+        ("gravity", True), ("unconfined", False))},
+    "time": {
+        "unit": Key("string", default="s", choices=("s", "min", "h", "d")),
+        "end": Key("number", low=0.0, low_open=True),
+        "dt_initial": Key("number", default=None, low=0.0, low_open=True, help="default: end / 1000"),
+        "dt_max": Key("number", default=None, low=0.0, low_open=True, help="default: end / 20"),
+        "dt_min": Key("number", default=None, low=0.0, low_open=True, help="default: 1e-9 end"),
+    },
+    "stress": {
+        "kind": Key("string", default="uniform", choices=STRESS_KINDS),
+        "p_kPa": Key("number", default=50.0, low=0.0, low_open=True, help="uniform: p'"),
+        "q_kPa": Key("number", default=0.0, low=0.0, help="uniform, triaxial: q"),
+        "sigma3_kPa": Key("number", default=50.0, low=0.0, low_open=True, help="triaxial: cell pressure"),
+        "K0": Key("number", default=0.5, low=0.0, low_open=True, high=3.0, help="geostatic: lateral ratio"),
+        "surface_m": Key("number", default=None, help="geostatic: elevation of the ground surface (default: top of the mesh)"),
+        "surcharge_kPa": Key("number", default=0.0, low=0.0),
+        "p_min_kPa": Key("number", default=1.0, low=0.0, low_open=True, help="geostatic: floor of p'"),
+    },
+    "unconfined": {
+        "law": Key("string", default="residual", choices=("residual", "van-genuchten")),
+        "k_residual": Key("number", default=1e-3, low=0.0, low_open=True, high=1.0),
+        "transition_m": Key("number", default=None, low=0.0, low_open=True, help="default: twice each cell's size"),
+        "alpha_1_m": Key("number", default=1.0, low=0.0, low_open=True),
+        "n": Key("number", default=2.0, low=1.0, low_open=True),
+        "relaxation": Key("number", default=0.5, low=0.0, low_open=True, high=1.0),
+    },
+    "solver": {
+        "coupling": Key("string", default="iterated", choices=("iterated", "one-pass")),
+        "coupling_tol": Key("number", default=1e-8, low=0.0, low_open=True),
+        "stagger": Key("string", default="iterated", choices=("iterated", "one-pass")),
+        "stagger_tol": Key("number", default=1e-6, low=0.0, low_open=True),
+        "transport_scheme": Key("string", default="upwind", choices=("upwind", "supg")),
+        "dispersion_m2_s": Key("number", default=0.0, low=0.0),
+        "pressure_degree": Key("number", default=1, low=1, high=2),
+        "max_erosion_increment": Key("number", default=0.02, low=0.0, low_open=True, high=1.0),
+        "mechanics_solver": Key("string", default="auto", choices=("auto", "lu", "gmres")),
+    },
+    "output": {
+        "directory": Key("string", default="", help="default: output/<scene name>"),
+        "every": Key("number", default=None, low=0.0, low_open=True, help="XDMF interval (default: end / 20)"),
+        "xdmf": Key("bool", default=True),
+        "figures": Key("bool", default=True),
+    },
+    # tables of named entries, checked entry by entry below
+    "materials": Key("table"),
+    "initial": Key("table", default={}),
+    "schedules": Key("table", default={}),
+    "flow": Key("table", default={}),
+    "mechanics": Key("table", default={}),
+    "random_fields": Key("table", default={}),
+}
+
+MATERIAL_SCHEMA = {
+    "parameter_set": Key("string", help="a shipped set (suffem params list) or a .toml path"),
+    "overrides": Key("table", default={}, help='{"group.name" = value} in the set\'s units'),
+    "erodible": Key("bool", default=True),
+}
+INITIAL_SCHEMA = {
+    "e0": Key("number", default=None, low=0.0, low_open=True, high=5.0),
+    "fc0": Key("number", default=None, low=0.0, low_open=True, high=1.0),
+}
+SCHEDULE_SCHEMA = {
+    "kind": Key("string", choices=SCHEDULE_KINDS),
+    "value": Key("number", default=0.0, help="constant"),
+    "times": Key("numbers", default=[0.0], low=0.0, help="table: times in time.unit"),
+    "values": Key("numbers", default=[0.0], help="table: values at the times"),
+    "stage": Key("number", default=10.0, low=0.0, low_open=True, help="staged: stage length in time.unit"),
+    "ramp": Key("number", default=2.0, low=0.0, low_open=True, help="staged: ramp length in time.unit"),
+    "scale": Key("number", default=1.0, help="value = offset + scale * f(t)"),
+    "offset": Key("number", default=0.0),
+}
+FLOW_BC_SCHEMA = {
+    "kind": Key("string", choices=FLOW_BC_KINDS),
+    "value": Key("number", default=None, help="head/level [m], pressure [Pa] or inflow flux [m/s]"),
+    "schedule": Key("string", default="", help="a name in [schedules] (instead of value)"),
+}
+MECHANICS_BC_SCHEMA = {
+    "kind": Key("string", choices=MECHANICS_BC_KINDS),
+    "value_kPa": Key("number", default=0.0, help="pressure (compression positive)"),
+    "value_m": Key("number", default=0.0, help="displacement"),
+    "axis": Key("number", default=None, low=0, high=2, help="roller, displacement: 0, 1 or 2"),
+    "point": Key("numbers", default=None, help="restrict to the group's node nearest this point [m]"),
+}
+MECHANICS_SCHEMA = {
+    "seepage_force": Key("bool", default=True),
+    "initial_stress": {
+        "sigma3_kPa": Key("number", low=0.0, low_open=True, help="lateral (and cell) pressure"),
+        "q_kPa": Key("number", default=0.0, low=0.0, help="extra vertical stress (deviator)"),
+    },
+    "boundary": Key("table", default={}),
+}
+RANDOM_SCHEMA = {
+    "quantity": Key("string", choices=RANDOM_QUANTITIES),
+    "zones": Key("string", default="", help="comma-separated zones (default: all)"),
+    "std": Key("number", low=0.0, low_open=True, help="standard deviation (absolute)"),
+    "correlation_length_m": Key("number", low=0.0, low_open=True),
+    "seed": Key("number", default=0, low=0),
+    "modes": Key("number", default=512, low=16, high=20000),
+}
+
+
+def _entries(table: dict, schema: dict, where: str) -> dict:
+    return {name: validate(entry, schema, f"{where}.{name}") for name, entry in table.items()}
+
+
+def _resolve_path(base: Path, name: str) -> str:
+    path = Path(name)
+    return str(path if path.is_absolute() else (base / path))
+
+
+def read_scene(path: str | Path) -> dict:
+    """Read and validate a scene file: everything that needs no mesh. Returns a plain dict
+    with defaults filled in, times converted to seconds (keys ending in ``_s``)."""
+    path = Path(path)
+    return validate_scene(load_toml(path), name=path.stem, base=path.parent, path=str(path))
+
+
+def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path: str = "") -> dict:
+    """Validate a scene given as a table (what the TOML file holds); ``base`` is the folder
+    relative file names are taken from."""
+    import copy
+
+    scene = validate(copy.deepcopy(raw), SCHEMA, "")
+    scene["name"] = name
+    scene["path"] = path or name
+    base = Path(base)
+
+    # ---- mesh
+    mesh = scene["mesh"]
+    if bool(mesh["generator"]) == bool(mesh["file"]):
+        raise SuffemInputError("mesh: give exactly one of generator (see `suffem mesh list`) or file (a .msh)")
+    if mesh["generator"]:
+        from .geometry import check_parameters
+
+        try:
+            check_parameters(mesh["generator"], **mesh["parameters"])
+        except SuffemInputError as err:
+            raise SuffemInputError(f"mesh ({mesh['generator']}): {err}") from None
+    else:
+        if mesh["parameters"]:
+            raise SuffemInputError("mesh.parameters: only for a generator, not for mesh.file")
+        mesh["file"] = _resolve_path(base, mesh["file"])
+        if not Path(mesh["file"]).exists():
+            raise SuffemInputError(f"mesh.file: {mesh['file']} does not exist")
+
+    # ---- physics
+    physics = scene["physics"]
+    if not physics["flow"]:
+        raise SuffemInputError("physics.flow: must be true (every scene solves the seepage; "
+                               "erosion, transport and mechanics are the switches)")
+    if physics["transport"] and not physics["erosion"]:
+        physics["transport"] = False  # nothing to carry: no fines become fluidised
+
+    # ---- time (to seconds)
+    time = scene["time"]
+    factor = si_factor(time["unit"], "time", "time.unit")
+    time["end_s"] = time["end"] * factor
+    time["dt_initial_s"] = (time["dt_initial"] or time["end"] / 1000.0) * factor
+    time["dt_max_s"] = (time["dt_max"] or time["end"] / 20.0) * factor
+    time["dt_min_s"] = (time["dt_min"] or 1e-9 * time["end"]) * factor
+    if time["dt_initial_s"] > time["dt_max_s"]:
+        raise SuffemInputError(f"time.dt_initial: must be <= time.dt_max ({time['dt_max']:g} {time['unit']})")
+    out = scene["output"]
+    out["every_s"] = (out["every"] or time["end"] / 20.0) * factor
+    out["directory"] = out["directory"] or f"output/{scene['name']}"
+
+    # ---- materials, initial state, random fields
+    if not scene["materials"]:
+        raise SuffemInputError("materials: give at least one zone, e.g. [materials.soil] parameter_set = \"hk-cdg-lab\"")
+    scene["materials"] = _entries(scene["materials"], MATERIAL_SCHEMA, "materials")
+    from .parameters import load_parameter_set
+
+    for name, material in scene["materials"].items():
+        try:
+            material["pset"] = load_parameter_set(material["parameter_set"], material["overrides"])
+        except SuffemInputError as err:
+            raise SuffemInputError(f"materials.{name}: {err}") from None
+        if physics["mechanics"] and material["pset"].mechanics is None:
+            raise SuffemInputError(f"materials.{name}: physics.mechanics needs a set with a [mechanics] group "
+                                   f"({material['parameter_set']!r} has none)")
+    zones = list(scene["materials"])
+    for name in scene["initial"]:
+        if name not in zones:
+            raise SuffemInputError(f"initial.{name}: not a zone of [materials]; allowed: {', '.join(zones)}")
+    scene["initial"] = _entries(scene["initial"], INITIAL_SCHEMA, "initial")
+    scene["random_fields"] = _entries(scene["random_fields"], RANDOM_SCHEMA, "random_fields")
+    for name, field in scene["random_fields"].items():
+        field["zones"] = [z.strip() for z in field["zones"].split(",") if z.strip()] or zones
+        for zone in field["zones"]:
+            if zone not in zones:
+                raise SuffemInputError(f"random_fields.{name}.zones: {zone!r} is not a zone; allowed: {', '.join(zones)}")
+
+    # ---- schedules and boundary conditions
+    scene["schedules"] = _entries(scene["schedules"], SCHEDULE_SCHEMA, "schedules")
+    for name, schedule in scene["schedules"].items():
+        _check_schedule(name, schedule, time)
+    flow = scene["flow"]
+    unknown = sorted(set(flow) - {"boundary"})
+    if unknown:
+        raise SuffemInputError(f"flow: unknown key(s) {unknown}; allowed: boundary")
+    scene["flow"] = {"boundary": _entries(flow.get("boundary", {}), FLOW_BC_SCHEMA, "flow.boundary")}
+    if not scene["flow"]["boundary"]:
+        raise SuffemInputError("flow.boundary: give at least one condition, e.g. [flow.boundary.top] kind = \"head\"")
+    for group, bc in scene["flow"]["boundary"].items():
+        _check_value_or_schedule(f"flow.boundary.{group}", bc, scene["schedules"])
+        if bc["kind"] != "flux" and not physics["gravity"] and bc["kind"] in ("reservoir", "seepage"):
+            raise SuffemInputError(f"flow.boundary.{group}: kind {bc['kind']!r} needs physics.gravity = true")
+    if not any(bc["kind"] != "flux" for bc in scene["flow"]["boundary"].values()):
+        raise SuffemInputError("flow.boundary: at least one head, pressure, reservoir or seepage condition "
+                               "is needed to fix the pressure")
+
+    if physics["mechanics"]:
+        if len(zones) > 1:
+            raise SuffemInputError(f"physics.mechanics: one material only for now (got {len(zones)} zones: "
+                                   f"{', '.join(zones)})")
+        scene["mechanics"] = validate(scene["mechanics"], MECHANICS_SCHEMA, "mechanics")
+        scene["mechanics"]["boundary"] = {
+            name: validate(entry, {"group": Key("string", default=name), **MECHANICS_BC_SCHEMA},
+                           f"mechanics.boundary.{name}")
+            for name, entry in scene["mechanics"]["boundary"].items()}
+        if not scene["mechanics"]["boundary"]:
+            raise SuffemInputError("mechanics.boundary: give the supports and loads, e.g. "
+                                   "[mechanics.boundary.bottom] kind = \"roller\", axis = 2")
+        for name, bc in scene["mechanics"]["boundary"].items():
+            if bc["kind"] in ("roller", "displacement") and bc["axis"] is None:
+                raise SuffemInputError(f"mechanics.boundary.{name}.axis: required for kind {bc['kind']!r}; "
+                                       "allowed: 0, 1, 2")
+    elif scene["mechanics"]:
+        raise SuffemInputError("mechanics: the scene has a [mechanics] table but physics.mechanics = false")
+    return scene
+
+
+def _check_schedule(name, schedule, time):
+    where = f"schedules.{name}"
+    if schedule["kind"] == "table":
+        times, values = schedule["times"], schedule["values"]
+        if len(times) != len(values) or len(times) < 1:
+            raise SuffemInputError(f"{where}: times and values must have the same length >= 1 "
+                                   f"(got {len(times)} and {len(values)})")
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise SuffemInputError(f"{where}.times: must increase strictly (in {time['unit']})")
+    if schedule["kind"] == "staged" and not schedule["ramp"] < schedule["stage"]:
+        raise SuffemInputError(f"{where}.ramp: must be < stage ({schedule['stage']:g} {time['unit']})")
+
+
+def _check_value_or_schedule(where, bc, schedules):
+    if bc["schedule"]:
+        if bc["value"] is not None:
+            raise SuffemInputError(f"{where}: give value or schedule, not both")
+        if bc["schedule"] not in schedules:
+            raise SuffemInputError(f"{where}.schedule: {bc['schedule']!r} is not in [schedules]; "
+                                   f"allowed: {', '.join(schedules) or '(none defined)'}")
+    elif bc["value"] is None:
+        raise SuffemInputError(f"{where}: a value (number) or a schedule (a name in [schedules]) is required")
+
+
+def make_schedule(schedule: dict, time: dict):
+    """The time function t [s] -> value of a validated [schedules] entry."""
+    import numpy as np
+
+    from .schedules import PiecewiseLinearSchedule, staged_gradient_schedule
+
+    factor = si_factor(time["unit"], "time", "time.unit")
+    scale, offset = schedule["scale"], schedule["offset"]
+    if schedule["kind"] == "constant":
+        value = offset + scale * schedule["value"]
+        return lambda t: value
+    if schedule["kind"] == "table":
+        base = PiecewiseLinearSchedule(np.asarray(schedule["times"]) * factor, np.asarray(schedule["values"]))
+    else:
+        base = staged_gradient_schedule(time["end_s"], schedule["stage"] * factor, schedule["ramp"] * factor)
+    return lambda t: offset + scale * float(base(t))
+
+
+def schedule_breakpoints(scene: dict) -> list[float]:
+    """Times [s] where a schedule has a kink: the run lands on them."""
+    factor = si_factor(scene["time"]["unit"], "time", "time.unit")
+    marks = set()
+    for schedule in scene["schedules"].values():
+        if schedule["kind"] == "table":
+            marks.update(t * factor for t in schedule["times"])
+        elif schedule["kind"] == "staged":
+            from .schedules import staged_gradient_schedule
+
+            marks.update(staged_gradient_schedule(scene["time"]["end_s"], schedule["stage"] * factor,
+                                                  schedule["ramp"] * factor).times.tolist())
+    return sorted(marks)
+
+
+__all__ = ["read_scene", "validate_scene", "make_schedule", "schedule_breakpoints", "SCHEMA", "REQUIRED"]
