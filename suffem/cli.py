@@ -7,6 +7,7 @@ Every input is checked before any computation; errors name the field at fault.
 from __future__ import annotations
 
 import argparse
+import math
 import inspect
 import sys
 from pathlib import Path
@@ -81,6 +82,27 @@ def _run(args) -> int:
     scene = read_scene(args.scene)
     summary = run_scene(scene, MPI.COMM_WORLD, out=args.out)
     return 1 if summary["failure"] and args.fail_on_failure else 0
+
+
+# ---------------------------------------------------------------- plot
+def _plot(args) -> int:
+    """history.png from a run's integrals.csv (the figure `suffem run` draws at the end)."""
+    import csv
+
+    from .fe.scene_model import history_figure
+
+    path = Path(args.run)
+    path = path / "integrals.csv" if path.is_dir() else path
+    if not path.exists():
+        raise SuffemInputError(f"plot: {path} does not exist; give a run directory or its integrals.csv")
+    with path.open() as handle:
+        rows = [{k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
+                for row in csv.DictReader(handle)]
+    if not rows or "t_s" not in rows[0]:
+        raise SuffemInputError(f"plot: {path} has no rows with a t_s column (not an integrals.csv of suffem run)")
+    out = Path(args.out) if args.out else path.with_name("history.png")
+    print(f"wrote {history_figure(rows, out, args.title or path.parent.name)}")
+    return 0
 
 
 # ---------------------------------------------------------------- rev
@@ -227,6 +249,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fail-on-failure", action="store_true",
                    help="exit 1 when the soil failed during the run (default: a reported event, exit 0)")
     p.set_defaults(handler=_run)
+
+    p = sub.add_parser("plot", help="PNG of a run's integrals against time (from integrals.csv)")
+    p.add_argument("run", help="the output directory of `suffem run`, or its integrals.csv")
+    p.add_argument("--out", help="PNG file (default: history.png beside the CSV)")
+    p.add_argument("--title", default="")
+    p.set_defaults(handler=_plot)
 
     p = sub.add_parser("rev", help="REV suffusion test at constant stress (paper Sec. 3.4, 4.2)",
                        description="Run a REV suffusion test described by a TOML run file; "

@@ -50,10 +50,20 @@ def petsc_vector(u):
 
 
 def gmsh_model_to_mesh(model, comm, rank: int = 0, gdim: int = 3):
-    """(mesh, cell_tags, facet_tags) from a gmsh model with physical groups."""
+    """(mesh, cell_tags, facet_tags) from a gmsh model with physical groups.
+
+    Ghosted by shared facets: the upwind transport has interior-facet integrals, which need
+    the cell on the other side of a facet between ranks. 0.5 does this by default; later
+    versions take a ``partitioner`` and default to no ghosts.
+    """
+    import inspect
+
     from dolfinx.io import gmshio
 
-    out = gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    kwargs = {"gdim": gdim}
+    if "partitioner" in inspect.signature(gmshio.model_to_mesh).parameters:
+        kwargs["partitioner"] = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet)
+    out = gmshio.model_to_mesh(model, comm, rank, **kwargs)
     if hasattr(out, "mesh"):  # 0.10 returns a MeshData record
         return out.mesh, out.cell_tags, out.facet_tags
     return out[0], out[1], out[2]

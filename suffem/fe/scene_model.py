@@ -209,14 +209,17 @@ def describe_model(model) -> dict:
 
 # ---------------------------------------------------------------- running
 class Progress:
-    """Progress lines on rank 0, at most every ``interval`` seconds of wall time."""
+    """Progress lines on rank 0, at most every ``interval`` seconds of wall time.
+
+    Called on every rank with the step's row of integrals (already reduced): it makes no
+    collective call itself, since only rank 0 decides, by its own clock, to print."""
 
     def __init__(self, comm, t_end, interval=2.0, stream=print):
         self.comm, self.t_end, self.interval, self.stream = comm, t_end, interval, stream
         self.start = self.last = time.perf_counter()
         self.steps = 0
 
-    def __call__(self, model, report, force=False):
+    def __call__(self, model, report, row, force=False):
         self.steps += 1
         now = time.perf_counter()
         if self.comm.rank != 0 or not (force or now - self.last >= self.interval):
@@ -230,11 +233,11 @@ class Progress:
             extra = f"  stagger {report.stagger_iterations}  newton {report.newton_iterations}"
         self.stream(f"step {self.steps:5d}  t = {model.t:10.4g} s ({100 * fraction:5.1f} %)  dt = {report.dt:8.3g} s  "
                     f"coupling {report.iterations}{extra}  rejected {report.rejections}  "
-                    f"eroded {100 * model.integrals()['eroded_fraction']:.3f} %  "
+                    f"eroded {100 * row['eroded_fraction']:.3f} %  "
                     f"elapsed {elapsed:6.1f} s  left ~{left:6.0f} s")
 
 
-def run_scene(scene: dict, comm=MPI.COMM_WORLD, out=None, stream=print) -> dict:
+def run_scene(scene: dict, comm=MPI.COMM_WORLD, out=None, stream=print, progress_interval: float = 2.0) -> dict:
     """Build and run a validated scene; write XDMF, CSV, summary.json and figures. Returns the summary."""
     wall = time.perf_counter()
     out = Path(out or scene["output"]["directory"])
@@ -252,12 +255,12 @@ def run_scene(scene: dict, comm=MPI.COMM_WORLD, out=None, stream=print) -> dict:
     frames = list(np.arange(every, t_end * (1 - 1e-12), every))
     if xdmf is not None:
         xdmf.write(0.0)
-    progress = Progress(comm, t_end, stream=stream)
+    progress = Progress(comm, t_end, interval=progress_interval, stream=stream)
     next_frame = [0]
 
     def on_step(m, report):
-        csv.append(m, report)
-        progress(m, report)
+        row = csv.append(m, report)
+        progress(m, report, row)
         if xdmf is not None and next_frame[0] < len(frames) and m.t >= frames[next_frame[0]] * (1 - 1e-12):
             xdmf.write(m.t)
             next_frame[0] += 1
@@ -325,11 +328,12 @@ def write_figures(model, rows, out: Path, title: str):
             del fields["porosity [-]"]
         files.append(plot_cell_fields(fields, out / "fields.png", title=f"{title}, t = {model.t:g} s"))
     if model.domain.comm.rank == 0 and rows:
-        files.append(_history(rows, out / "history.png", title))
+        files.append(history_figure(rows, out / "history.png", title))
     return [f for f in files if f is not None]
 
 
-def _history(rows, path, title):
+def history_figure(rows, path, title):
+    """Eroded fines, discharge per group and fines volumes against time, from the CSV rows."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -355,6 +359,7 @@ def _history(rows, path, title):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -115,7 +115,12 @@ def test_dam_steady_flow_balances_and_erosion_follows_the_gradient(tmp_path):
     assert abs(summary["fines_balance_error"]) < 1e-12
     q = summary["discharge_m3_s"]
     assert q["upstream_face"] < 0 < q["toe_drain"]  # in through the reservoir, out at the toe
-    assert (tmp_path / "fields.xdmf").exists() and (tmp_path / "integrals.csv").exists()
+    assert (tmp_path / "fields.xdmf").exists()
+    rows = (tmp_path / "integrals.csv").read_text().splitlines()
+    assert len(rows) == summary["steps"] + 1  # a header and a row per accepted step
+    # suffem plot redraws the history from the CSV
+    assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again.png")]) == 0
+    assert (tmp_path / "again.png").stat().st_size > 10_000
 
 
 def test_dam_erosion_is_concentrated_where_the_speed_is_highest():
@@ -144,3 +149,65 @@ def test_dam_scene_gives_the_same_integrals_on_two_ranks():
         results.append(model.integrals())
     for key in ("fines_skeleton", "fines_suspension", "fines_outflow_cumulative", "discharge_toe_drain"):
         assert results[1][key] == pytest.approx(results[0][key], rel=1e-8), key
+
+
+def test_tunnel_erodes_most_next_to_the_drained_lining():
+    """Flow converges on the drained opening: the gradient, and the loss of fines, peak there."""
+    raw = shipped("tunnel_drained", mesh={"generator": "tunnel", "parameters": COARSE_TUNNEL},
+                  time={"unit": "h", "end": 2.0, "dt_initial": 0.005, "dt_max": 0.5})
+    _, model = built(raw)
+    model.run(2 * 3600.0)
+    points = model.cell_points[: model.n_owned]
+    r = np.hypot(points[:, 0], points[:, 1] + 15.0)  # distance from the tunnel axis (centre 15 m deep)
+    comm = model.domain.comm
+    near = comm.allgather(model.m_e.x.array[: model.n_owned][r < 2 * 3.0])
+    far = comm.allgather(model.m_e.x.array[: model.n_owned][r > 5 * 3.0])
+    near, far = np.concatenate(near), np.concatenate(far)
+    assert near.mean() > 1.5 * far.mean()
+    q = model.discharge
+    assert q["lining"] > 0 and abs(sum(q.values())) < 1e-8 * q["lining"]  # inflow to the tunnel balances
+    assert abs(model.fines_balance_error()) < 1e-12
+
+
+def test_random_initial_field_has_its_statistics_and_is_partition_free():
+    from suffem.random_fields import gaussian_random_field
+
+    x = np.random.default_rng(1).uniform(0.0, 200.0, size=(20000, 2))
+    f = gaussian_random_field(x, 0.02, 5.0, seed=7, modes=2000)
+    assert abs(f.mean()) < 0.1 * 0.02 and f.std() == pytest.approx(0.02, rel=0.1)
+    # covariance at the correlation length: exp(-1) of the variance
+    shifted = gaussian_random_field(x + np.array([5.0, 0.0]), 0.02, 5.0, seed=7, modes=2000)
+    assert np.mean(f * shifted) / np.mean(f * f) == pytest.approx(np.exp(-1.0), abs=0.08)
+    # the same points in another order (another partition) give the same values
+    order = np.random.default_rng(2).permutation(x.shape[0])
+    assert np.array_equal(gaussian_random_field(x[order], 0.02, 5.0, seed=7, modes=2000), f[order])
+    # in a scene: e0 of the core varies, the other zones keep their set's value
+    raw = coarse_dam(random_fields={"core_e0": {"quantity": "e0", "zones": "core", "std": 0.02,
+                                                "correlation_length_m": 2.0, "seed": 3}})
+    _, model = built(raw)
+    e0 = model.phi0 / (1.0 - model.phi0)
+    core = model.zones[0][0]
+    assert np.std(e0[core]) > 0.005 and np.ptp(e0[model.zones[2][0]]) < 1e-12
+
+
+@pytest.mark.mpi
+def test_run_scene_prints_progress_and_writes_the_same_summary_in_parallel(tmp_path):
+    """A progress line every step (rank 0 only; no collective hidden in it), then the summary:
+    the same eroded fraction and lining inflow on one rank and on all."""
+    comm = MPI.COMM_WORLD
+    out = comm.bcast(str(tmp_path) if comm.rank == 0 else None, root=0)
+    raw = shipped("tunnel_drained", mesh={"generator": "tunnel", "parameters": COARSE_TUNNEL},
+                  time={"unit": "h", "end": 1.0, "dt_initial": 0.01, "dt_max": 0.25},
+                  output={"directory": out, "every": 0.5})
+    scene = validate_scene(raw, base=SCENES)
+    summaries, lines = [], []
+    for c in (MPI.COMM_SELF, comm):
+        lines.clear()
+        summaries.append(run_scene(scene, c, out=f"{out}/{c.size}-{comm.rank if c.size == 1 else 'all'}",
+                                   stream=lines.append, progress_interval=0.0))
+    steps = summaries[1]["steps"]
+    if comm.rank == 0:
+        assert sum(line.startswith("step ") for line in lines) == steps
+    assert summaries[1]["eroded_fraction"] == pytest.approx(summaries[0]["eroded_fraction"], rel=1e-9)
+    assert summaries[1]["discharge_m3_s"]["lining"] == pytest.approx(summaries[0]["discharge_m3_s"]["lining"],
+                                                                      rel=1e-9)
