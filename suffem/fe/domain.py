@@ -161,6 +161,19 @@ def box(lx: float, ly: float, lz: float, nx: int, ny: int, nz: int, comm=MPI.COM
     return Domain(mesh, tags, names)
 
 
+def cube(length: float, n: int, comm=MPI.COMM_WORLD) -> Domain:
+    """The cube [0, length]^3 in n^3 x 6 tetrahedra with one group per face: x0, x1, y0, y1,
+    z0, z1 (a triaxial or oedometer sample with symmetry planes on x0, y0, z0)."""
+    mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, length)], [n, n, n],
+                                   dolfinx.mesh.CellType.tetrahedron)
+    groups = {}
+    for i, axis in enumerate("xyz"):
+        groups[axis + "0"] = (lambda i: lambda x: np.isclose(x[i], 0.0))(i)
+        groups[axis + "1"] = (lambda i: lambda x: np.isclose(x[i], length))(i)
+    tags, names = _tag_boundary(mesh, groups)
+    return Domain(mesh, tags, names)
+
+
 def from_gmsh_file(path: str, comm=MPI.COMM_WORLD, gdim: int | None = None) -> Domain:
     """A Domain from a .msh file with named physical groups (names read on rank 0)."""
     import gmsh

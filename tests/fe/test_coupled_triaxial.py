@@ -17,31 +17,18 @@ from mpi4py import MPI
 
 from suffem.constitutive import invariants
 from suffem.fe.coupling import CouplingOptions, MechanicsSetup, SuffusionModel
-from suffem.fe.domain import Domain, _tag_boundary
+from suffem.fe.domain import cube
 from suffem.fe.flow import FlowBC
 from suffem.fe.mechanics import MechanicsBC
 from suffem.parameters import load_parameter_set
 from suffem.rev import run_rev
 from suffem.schedules import staged_gradient_schedule
 
-import dolfinx
 
 H = 0.1  # [m]
 SIGMA3 = 50e3  # [Pa]
 MINUTES = 300.0
 DEMO = Path(__file__).parents[2] / "demos" / "fe_triaxial_cylinder.py"
-
-
-def cube(n, comm=MPI.COMM_WORLD):
-    """The cube [0, H]^3 with one facet group per face: x0, x1, y0, y1, z0, z1."""
-    mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, H)], [n, n, n],
-                                   dolfinx.mesh.CellType.tetrahedron)
-    groups = {}
-    for i, name in enumerate("xyz"):
-        groups[name + "0"] = (lambda i: lambda x: np.isclose(x[i], 0.0))(i)
-        groups[name + "1"] = (lambda i: lambda x: np.isclose(x[i], H))(i)
-    tags, names = _tag_boundary(mesh, groups)
-    return Domain(mesh, tags, names)
 
 
 def eroded_cube(q, schedule, comm=MPI.COMM_WORLD):
@@ -53,7 +40,7 @@ def eroded_cube(q, schedule, comm=MPI.COMM_WORLD):
         MechanicsBC("z1", "pressure", SIGMA3 + q)]
     initial = np.array([-SIGMA3, -SIGMA3, -(SIGMA3 + q), 0.0, 0.0, 0.0])
     options = CouplingOptions(dt_initial=30.0, dt_max=120.0, gravity=True)
-    model = SuffusionModel(cube(2, comm), pset, flow, None, options,
+    model = SuffusionModel(cube(H, 2, comm), pset, flow, None, options,
                            mechanics=MechanicsSetup(initial_stress=initial, bcs=mech, seepage_force=False))
     return model, pset
 

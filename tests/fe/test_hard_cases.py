@@ -23,7 +23,7 @@ from mpi4py import MPI
 from suffem.erosion import make_erosion_law
 from suffem.fe import compat
 from suffem.fe.coupling import CouplingOptions, MechanicsSetup, StepFailure, SuffusionModel
-from suffem.fe.domain import Domain, _tag_boundary, rectangle
+from suffem.fe.domain import cube, rectangle
 from suffem.fe.flow import FlowBC
 from suffem.fe.mechanics import MechanicsBC
 from suffem.fe.stress import UniformStress
@@ -33,7 +33,6 @@ from suffem.random_fields import gaussian_random_field
 from suffem.schedules import PiecewiseLinearSchedule
 from suffem.strength import erosion_peak_ratio
 
-import dolfinx
 
 pytestmark = pytest.mark.mpi
 
@@ -199,17 +198,6 @@ FAILURE_Q = 170e3  # [Pa], at sigma3 = 50 kPa: eta/M_p = 0.94 before the erosion
 FAILURE_OVERRIDES = {"erosion.m0": 20.0}  # m_inf about 0.2: enough erosion to fail
 
 
-def cube(n, comm):
-    mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, CUBE)], [n, n, n],
-                                   dolfinx.mesh.CellType.tetrahedron)
-    groups = {}
-    for i, name in enumerate("xyz"):
-        groups[name + "0"] = (lambda i: lambda x: np.isclose(x[i], 0.0))(i)
-        groups[name + "1"] = (lambda i: lambda x: np.isclose(x[i], CUBE))(i)
-    tags, names = _tag_boundary(mesh, groups)
-    return Domain(mesh, tags, names)
-
-
 def soil_failure(comm):
     """A triaxial cube (rollers on x0, y0, z0; cell pressures) at q = 170 kPa, eroded by upward
     seepage ramped to i = 3 in 60 s; mechanics on (as tests/fe/test_coupled_triaxial.py)."""
@@ -221,7 +209,7 @@ def soil_failure(comm):
         MechanicsBC("z1", "pressure", SIGMA3 + FAILURE_Q)]
     initial = np.array([-SIGMA3, -SIGMA3, -(SIGMA3 + FAILURE_Q), 0.0, 0.0, 0.0])
     options = CouplingOptions(dt_initial=30.0, dt_max=120.0, gravity=True)
-    model = SuffusionModel(cube(2, comm), pset, flow, None, options,
+    model = SuffusionModel(cube(CUBE, 2, comm), pset, flow, None, options,
                            mechanics=MechanicsSetup(initial_stress=initial, bcs=mech, seepage_force=False))
     return model, 1800.0
 

@@ -14,7 +14,7 @@ from mpi4py import MPI
 from suffem import constitutive as c
 from suffem.errors import SuffemInputError
 from suffem.fe import compat
-from suffem.fe.domain import Domain, _tag_boundary, box, rectangle
+from suffem.fe.domain import box, cube, rectangle
 from suffem.fe.mechanics import MechanicsBC, SkeletonMechanics
 from suffem.fe.petsc_support import has_hypre
 from suffem.geometry import build_domain
@@ -30,18 +30,6 @@ ISOTROPIC = np.array([-SIGMA3] * 3 + [0.0] * 3)  # tension-positive Mandel
 @pytest.fixture(scope="module")
 def par():
     return load_parameter_set("hk-cdg-lab").mechanics
-
-
-def box6(n, comm=MPI.COMM_WORLD):
-    """The cube [0, L]^3 with one group per face: x0, x1, y0, y1, z0, z1."""
-    mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, L)], [n, n, n],
-                                   dolfinx.mesh.CellType.tetrahedron)
-    groups = {}
-    for i, name in enumerate("xyz"):
-        groups[name + "0"] = (lambda i: lambda x: np.isclose(x[i], 0.0))(i)
-        groups[name + "1"] = (lambda i: lambda x: np.isclose(x[i], L))(i)
-    tags, names = _tag_boundary(mesh, groups)
-    return Domain(mesh, tags, names)
 
 
 def rollers():
@@ -60,7 +48,7 @@ def global_mean(model, values):
 def test_quadrature_points_of_the_expression_are_those_of_the_forms(par):
     """The strain Expression and the stress forms see the same points in the same order: the
     coordinates from the Expression, put into the stress function, equal x at the form's points."""
-    domain = box6(2)
+    domain = cube(L, 2)
     model = SkeletonMechanics(domain, par, rollers(), 0.53, FC, ISOTROPIC)
     X = model.point_coordinates()
     stress = np.zeros((model.n_points, 6))
@@ -78,7 +66,7 @@ def test_quadrature_points_of_the_expression_are_those_of_the_forms(par):
 
 def test_per_cell_arrays_follow_the_dg0_dof_order(par):
     """e given per cell in DG0 dof order reaches that cell's points, and comes back in that order."""
-    domain = box6(2)
+    domain = cube(L, 2)
     V0 = compat.function_space(domain.mesh, "DG", 0)
     midpoints = V0.tabulate_dof_coordinates()
     e_cell = 0.5 + midpoints[:, 0] + 2.0 * midpoints[:, 1] + 3.0 * midpoints[:, 2]  # DG0 order
@@ -100,7 +88,7 @@ def test_elastic_patch_gives_the_analytic_strain(par, initial):
     A second step after set_void_ratio_and_fines uses the moduli of the new e and adds the
     elastic softening of Eq. 19 at constant stress, -p' (1/K(e) - 1/K(e_ref)) / 3 on each axis.
     """
-    domain = box6(2)
+    domain = cube(L, 2)
     p0 = np.array([50e3, 50e3, 50e3 if initial == "isotropic" else 80e3])
     dp = np.array([2e3, 2e3, 2e3]) if initial == "isotropic" else np.array([1e3, 0.5e3, -2e3])
     bcs = rollers() + [MechanicsBC(f"{a}1", "pressure", (lambda i: lambda t: p0[i] + dp[i] * t)(i))
@@ -142,7 +130,7 @@ def test_elastic_patch_gives_the_analytic_strain(par, initial):
 def test_geostatic_column_with_gravity_and_pore_pressure_is_in_equilibrium_at_u0(par):
     """A K0 initial stress from a callable, buoyant weight as body force, a uniform pore pressure
     with seepage force: the residual at u = 0 vanishes (a sign slip in any term would not)."""
-    domain = box6(2)
+    domain = cube(L, 2)
     gamma, K0, p_top, p_w = 10e3, 0.5, 20e3, 7e3  # [N/m3], [-], [Pa], [Pa]
 
     def geostatic(x):
@@ -353,7 +341,7 @@ def test_box_triaxial_is_homogeneous_and_matches_the_driver_exactly(par):
         return rollers() + [MechanicsBC("x1", "pressure", SIGMA3), MechanicsBC("y1", "pressure", SIGMA3),
                             MechanicsBC("z1", "displacement", axis=2, value=top)]
 
-    q, eps_v, _ = fe_triaxial(box6(2), bcs, par, e0, eps_max / n_steps, n_steps, L)
+    q, eps_v, _ = fe_triaxial(cube(L, 2), bcs, par, e0, eps_max / n_steps, n_steps, L)
     assert np.abs(q[1:] / ref.q[1:, 0] - 1).max() < 1e-8
     assert np.abs(eps_v - ref.eps_v[:, 0]).max() < 1e-10
 
@@ -409,7 +397,7 @@ def test_plane_strain_rectangle_matches_a_point_computation(par):
                                              "translation along x", "translation along y"]),
 ])
 def test_bad_boundary_conditions_are_refused_with_names(par, bcs, words):
-    domain = box6(1)
+    domain = cube(L, 1)
     with pytest.raises(SuffemInputError) as err:
         SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC)
     for word in words:
@@ -417,7 +405,7 @@ def test_bad_boundary_conditions_are_refused_with_names(par, bcs, words):
 
 
 def test_bad_options_and_state_are_refused(par):
-    domain = box6(1)
+    domain = cube(L, 1)
     with pytest.raises(SuffemInputError, match="mechanics.solver"):
         SkeletonMechanics(domain, par, rollers(), 0.53, FC, ISOTROPIC, solver="cholesky")
     with pytest.raises(SuffemInputError, match="one value per local cell"):
