@@ -262,6 +262,7 @@ class SuffusionModel:
         self.t = 0.0
         self.dt = opt.dt_initial
         self.outflow_cumulative = 0.0  # fines volume that left [m3 (per m in 2D)]
+        self.outflow_by_group = {}  # the same per facet group (with transport on)
         self.inflow_cumulative = 0.0
         self.fines_sourced = 0.0  # from a manufactured fines source, for the balance
         self.total_rejections = 0
@@ -346,6 +347,8 @@ class SuffusionModel:
             self.discharge = self.flow.boundary_discharge()
         for name, value in self.discharge.items():
             row[f"discharge_{name}"] = value
+        for name, value in self.outflow_by_group.items():
+            row[f"fines_out_{name}"] = value
         return row
 
     # ------------------------------------------------------------ one step
@@ -529,6 +532,8 @@ class SuffusionModel:
         if self.transport is not None:
             self.outflow_cumulative += dt * self.transport.outflow_rate()
             self.inflow_cumulative += dt * self.transport.inflow_rate()
+            for name, rate in self.transport.outflow_rates_by_group().items():
+                self.outflow_by_group[name] = self.outflow_by_group.get(name, 0.0) + dt * rate
         else:
             self.outflow_cumulative += self._sum_owned(self.n_hat.x.array) * dt
         if self.transport is not None:

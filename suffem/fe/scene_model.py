@@ -351,6 +351,10 @@ def history_figure(rows, path, title):
     axes[1].set_ylabel("water outflow per group [m3/s (per m)]")
     axes[1].legend(fontsize=7)
     axes[2].plot(t / scale, [r["fines_outflow_cumulative"] for r in rows], label="left the domain")
+    for name in [k for k in rows[0] if k.startswith("fines_out_")]:
+        values = np.array([r.get(name, 0.0) for r in rows])
+        if values[-1] > 1e-3 * max(rows[-1]["fines_outflow_cumulative"], 1e-300):
+            axes[2].plot(t / scale, values, "--", label=f"through {name[len('fines_out_'):]}")
     axes[2].plot(t / scale, [r["fines_suspension"] for r in rows], label="in suspension")
     axes[2].set_ylabel("fines volume [m3 (per m)]")
     axes[2].legend(fontsize=7)

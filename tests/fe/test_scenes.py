@@ -115,12 +115,31 @@ def test_dam_steady_flow_balances_and_erosion_follows_the_gradient(tmp_path):
     assert abs(summary["fines_balance_error"]) < 1e-12
     q = summary["discharge_m3_s"]
     assert q["upstream_face"] < 0 < q["toe_drain"]  # in through the reservoir, out at the toe
+    # the fines that left, per facet group, add up to the total
+    header, *lines = (tmp_path / "integrals.csv").read_text().splitlines()
+    last = dict(zip(header.split(","), map(float, lines[-1].split(","))))
+    by_group = {k[len("fines_out_"):]: v for k, v in last.items() if k.startswith("fines_out_")}
+    assert sum(by_group.values()) == pytest.approx(last["fines_outflow_cumulative"], rel=1e-12)
+    assert by_group["toe_drain"] > 0
     assert (tmp_path / "fields.xdmf").exists()
     rows = (tmp_path / "integrals.csv").read_text().splitlines()
     assert len(rows) == summary["steps"] + 1  # a header and a row per accepted step
     # suffem plot redraws the history from the CSV
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again.png")]) == 0
     assert (tmp_path / "again.png").stat().st_size > 10_000
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the DG0 upwind transport advects with the cell-wise Darcy flux of the P1 pressure, whose "
+    "normal component is not zero on a no-flow boundary: 29 % of the fines that leave the coarse "
+    "dam go through its impervious base (measured). Needs a conservative facet flux."))
+def test_fines_leave_only_where_the_water_leaves():
+    _, model = built(coarse_dam(schedules={"reservoir": {"kind": "constant", "value": 9.0}}))
+    model.run(3 * 3600.0)
+    total = model.outflow_cumulative
+    leaving = {name for name, q in model.discharge.items() if q > 1e-9 * model.discharge["toe_drain"]}
+    through_walls = sum(v for name, v in model.outflow_by_group.items() if name not in leaving)
+    assert through_walls < 1e-6 * total
 
 
 def test_dam_erosion_is_concentrated_where_the_speed_is_highest():
