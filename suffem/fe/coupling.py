@@ -214,7 +214,9 @@ class SuffusionModel:
         if opt.transport:
             self.transport = FinesTransport(
                 domain, opt.scheme, self.pore_volume, self.pore_volume_old, self.q_cell, self.n_hat,
-                dispersion=opt.dispersion, c_in=c_in, extra_source=fines_source, stabilise=opt.stabilise)
+                dispersion=opt.dispersion, c_in=c_in, extra_source=fines_source, stabilise=opt.stabilise,
+                # walls hold the fines back (transport.py); SUPG keeps the whole boundary for now
+                open_groups=[bc.boundary for bc in bcs] if opt.scheme == "upwind" else None)
             c = self.transport.c
         else:
             self.transport = None

@@ -13,7 +13,11 @@ Two discretisations:
 Both are conservative: testing with w = 1 gives
 d/dt of the integral of phi c + outflow = the integral of n_hat, so the fines balance
 closes to the tolerance of the linear solve. On boundaries, fines leave with the
-outflow (q.n > 0) and the inflow brings ``c_in`` (clean water: 0) with it.
+outflow (q.n > 0) and the inflow brings ``c_in`` (clean water: 0) with it, on the
+``open_groups`` only when they are given (the facet groups where water may cross): the
+cell-wise Darcy flux of a P1 pressure has a normal component on a no-flow wall, and
+fines must not leave through it. What a wall holds back stays in the cell, so the
+scheme stays conservative.
 """
 from __future__ import annotations
 
@@ -35,7 +39,7 @@ SCHEMES = ("upwind", "supg")
 class FinesTransport:
     def __init__(self, domain: Domain, scheme: str, phi_new, phi_old, flux, source,
                  dispersion: float = 0.0, c_in=0.0, extra_source=None, stabilise: bool = True,
-                 rtol: float = 1e-13):
+                 rtol: float = 1e-13, open_groups=None):
         if scheme not in SCHEMES:
             raise SuffemInputError(f"transport.scheme: {scheme!r} unknown; allowed: {', '.join(SCHEMES)}")
         if not (np.isfinite(dispersion) and dispersion >= 0.0):
@@ -47,7 +51,11 @@ class FinesTransport:
         self.c_old = dolfinx.fem.Function(self.V)
         self.dt = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
         n = ufl.FacetNormal(mesh)
-        ds = domain.ds()
+        ds_all = domain.ds()
+        if not open_groups:  # None or empty: every boundary facet
+            ds = ds_all
+        else:  # the boundary where water crosses; walls (no-flow) carry no fines either
+            ds = ds_all(tuple(domain.facet_id(name) for name in open_groups))
         dx = ufl.dx(domain=mesh)
         c, w = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
         qn = ufl.dot(flux, n)
@@ -79,7 +87,8 @@ class FinesTransport:
         self.a, self.L = dolfinx.fem.form(a), dolfinx.fem.form(L)
         self.outflow_rate_form = dolfinx.fem.form(outflow * self.c * ds)
         self.outflow_by_group = {
-            name: dolfinx.fem.form(outflow * self.c * ds(tag)) for name, tag in domain.facet_names.items()
+            name: dolfinx.fem.form(outflow * self.c * ds_all(tag)) for name, tag in domain.facet_names.items()
+            if not open_groups or name in open_groups
         }
         self.inflow_rate_form = dolfinx.fem.form(-inflow * c_in * ds) if not _is_zero(c_in) else None
         self.extra_source_form = None if extra_source is None else dolfinx.fem.form(extra_source * dx)
