@@ -404,11 +404,10 @@ class DarcyFlow:
     def saturation_weight(self) -> np.ndarray:
         """Per cell, 1 below the free surface falling to 0 with k_r across the transition:
         (k_r - k_residual) / (1 - k_residual); 1 everywhere when the flow is confined [-]."""
-        if self.unconfined is None:
+        if self.unconfined is None or self.unconfined.k_residual >= 1.0:
             return np.ones(self.saturated.shape)
         k_res = self.unconfined.k_residual
-        return np.clip((self.k_r.x.array - k_res) / (1.0 - k_res), 0.0, 1.0) if k_res < 1.0 else \
-            np.ones(self.saturated.shape)
+        return np.clip((self.k_r.x.array - k_res) / (1.0 - k_res), 0.0, 1.0)
 
     def _solve_linear(self) -> int:
         """Assemble and solve the linear pressure problem with the current coefficients."""

@@ -77,11 +77,12 @@ def _time_function(scene, bc, scale=1.0):
 
 
 def _materials(scene, domain):
-    """{zone: Material} for the model, or None for a single material over an untagged mesh."""
+    """({zone: Material}, None) for a zoned model, or (None, Material) when one material covers
+    the whole mesh (the mesh names no zones, or the one material is not named after a zone)."""
     erosion = scene["physics"]["erosion"]
     materials = {name: Material(m["pset"], erodible=m["erodible"] and erosion)
                  for name, m in scene["materials"].items()}
-    if not domain.cell_names or len(materials) == 1 and next(iter(materials)) not in domain.cell_names:
+    if not domain.cell_names or (len(materials) == 1 and next(iter(materials)) not in domain.cell_names):
         return None, next(iter(materials.values()))
     return materials, None
 

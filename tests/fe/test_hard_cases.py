@@ -14,7 +14,6 @@ values in the docstrings are of the serial run.
 """
 import math
 import time
-import traceback
 
 import numpy as np
 import pytest
@@ -32,6 +31,7 @@ from suffem.permeability import hydraulic_conductivity
 from suffem.random_fields import gaussian_random_field
 from suffem.schedules import PiecewiseLinearSchedule
 from suffem.strength import erosion_peak_ratio
+from test_parallel import collectively  # tests/fe is on the path (no package)
 
 
 pytestmark = pytest.mark.mpi
@@ -245,21 +245,6 @@ def world_run(name):
         if MPI.COMM_WORLD.rank == 0:
             print("\n" + check.summary(name, wall))
     return _RUNS[name]
-
-
-def collectively(comm, fn):
-    """fn() on every rank; an error on any rank becomes an error on all of them."""
-    result, error = None, None
-    try:
-        result = fn()
-    except Exception:  # noqa: BLE001  (reported below, on every rank)
-        error = traceback.format_exc()
-    errors = comm.allgather(error)
-    failed = {rank: e for rank, e in enumerate(errors) if e is not None}
-    if failed:
-        raise AssertionError("failed on rank(s) " + ", ".join(map(str, failed)) + ":\n"
-                             + "\n".join(f"--- rank {r}\n{e}" for r, e in failed.items()))
-    return result
 
 
 def global_max(model, values):
