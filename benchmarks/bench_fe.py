@@ -129,6 +129,7 @@ def build_model(domain, args):
     options = CouplingOptions(
         scheme=args.scheme, iterate=not args.one_pass, coupling_tol=args.coupling_tol,
         dt_initial=args.dt, dt_max=args.dt, max_erosion_increment=1.0,  # fixed dt
+        flow_solver="amg",  # what the reference Poisson solve uses (the README's CG + BoomerAMG)
         **extra)
     return SuffusionModel(domain, pset, bcs, UniformStress.triaxial(SIGMA3, Q), options,
                           e0=e0_field(midpoints))
@@ -332,7 +333,7 @@ def poisson_reference(domain, repeats: int):
                             k0=phys.intrinsic_permeability, phi_ref=phys.phi0, gravity=0.0)
     source = dolfinx.fem.Constant(domain.mesh, PETSc.ScalarType(1.0))
     flow = DarcyFlow(domain, fluid, phi, c, [FlowBC("left", "pressure", 0.0), FlowBC("right", "pressure", 0.0)],
-                     source=source)
+                     source=source, solver="amg")
     flow.set_time(0.0)
     times = []
     for i in range(repeats + 1):

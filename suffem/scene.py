@@ -20,7 +20,7 @@ from .errors import SuffemInputError
 from .units import si_factor
 
 PHYSICS_SWITCHES = ("flow", "erosion", "transport", "mechanics", "gravity", "unconfined")
-FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux")
+FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux", "leakage")
 MECHANICS_BC_KINDS = ("pressure", "fixed", "roller", "displacement")
 SCHEDULE_KINDS = ("constant", "table", "staged")
 STRESS_KINDS = ("uniform", "triaxial", "geostatic")
@@ -60,6 +60,7 @@ SCHEMA = {
         "alpha_1_m": Key("number", default=1.0, low=0.0, low_open=True),
         "n": Key("number", default=2.0, low=1.0, low_open=True),
         "relaxation": Key("number", default=0.5, low=0.0, low_open=True, high=1.0),
+        "anderson_depth": Key("number", default=5, low=0, high=50, help="Anderson acceleration (0: relaxed Picard)"),
     },
     "solver": {
         "coupling": Key("string", default="iterated", choices=("iterated", "one-pass")),
@@ -70,6 +71,8 @@ SCHEMA = {
         "dispersion_m2_s": Key("number", default=0.0, low=0.0),
         "pressure_degree": Key("number", default=1, low=1, high=2),
         "max_erosion_increment": Key("number", default=0.02, low=0.0, low_open=True, high=1.0),
+        "flow_solver": Key("string", default="auto", choices=("auto", "lu", "amg"),
+                           help="auto: LU for 2D meshes up to 50k pressure dofs, else CG + AMG"),
         "mechanics_solver": Key("string", default="auto", choices=("auto", "lu", "gmres")),
     },
     "output": {
@@ -108,8 +111,11 @@ SCHEDULE_SCHEMA = {
 }
 FLOW_BC_SCHEMA = {
     "kind": Key("string", choices=FLOW_BC_KINDS),
-    "value": Key("number", default=None, help="head/level [m], pressure [Pa] or inflow flux [m/s]"),
+    "value": Key("number", default=None, help="head/level [m], pressure [Pa] (also behind a leaking lining) "
+                                              "or inflow flux [m/s]"),
     "schedule": Key("string", default="", help="a name in [schedules] (instead of value)"),
+    "conductance_1_s": Key("number", default=None, low=0.0, low_open=True,
+                           help="leakage: lining permeability / thickness [1/s]"),
 }
 MECHANICS_BC_SCHEMA = {
     "kind": Key("string", choices=MECHANICS_BC_KINDS),
@@ -242,9 +248,13 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
         _check_value_or_schedule(f"flow.boundary.{group}", bc, scene["schedules"])
         if bc["kind"] != "flux" and not physics["gravity"] and bc["kind"] in ("reservoir", "seepage"):
             raise SuffemInputError(f"flow.boundary.{group}: kind {bc['kind']!r} needs physics.gravity = true")
+        if (bc["kind"] == "leakage") != (bc["conductance_1_s"] is not None):
+            raise SuffemInputError(f"flow.boundary.{group}.conductance_1_s: " + (
+                "required for kind 'leakage' (lining permeability / thickness [1/s])" if bc["kind"] == "leakage"
+                else f"only for kind 'leakage' (this condition is {bc['kind']!r})"))
     if not any(bc["kind"] != "flux" for bc in scene["flow"]["boundary"].values()):
-        raise SuffemInputError("flow.boundary: at least one head, pressure, reservoir or seepage condition "
-                               "is needed to fix the pressure")
+        raise SuffemInputError("flow.boundary: at least one head, pressure, reservoir, seepage or leakage "
+                               "condition is needed to fix the pressure")
 
     if physics["mechanics"]:
         if len(zones) > 1:

@@ -168,3 +168,20 @@ def test_sec44_files_hold_the_returned_results(sec44):
     summary = json.loads((out / "summary.json").read_text())
     statements = {s["paper"]: s["holds"] for s in summary["paper_statements"]}
     assert statements["e0 = 0.43 is weaker after erosion"] is True
+
+
+# ---------------------------------------------------------------- the field-scale scenes
+def test_field_scene_demo_writes_what_it_reports(tmp_path):
+    demo = load_demo("field_scenes")
+    summaries = demo.main(("tunnel_drained", "tunnel_leaking"), coarse=True, out=tmp_path, stream=lambda s: None)
+    for name, summary in summaries.items():
+        folder = tmp_path / name
+        assert json.loads((folder / "summary.json").read_text())["eroded_fraction"] == pytest.approx(
+            summary["eroded_fraction"], rel=1e-12)
+        rows = read_rows(folder / "integrals.csv")
+        assert len(rows) == summary["steps"] and float(rows[-1]["t_s"]) == pytest.approx(summary["t_end_s"])
+        assert (folder / "fields.xdmf").exists()
+        assert_png(folder / "history.png")
+        assert abs(summary["water_balance_error"]) < 1e-8 and abs(summary["fines_balance_error"]) < 1e-12
+    # the leaking lining passes less water, so less erodes (measured 0.595 % against 0.631 %)
+    assert summaries["tunnel_leaking"]["eroded_fraction"] < 0.97 * summaries["tunnel_drained"]["eroded_fraction"]

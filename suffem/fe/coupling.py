@@ -72,7 +72,7 @@ class CouplingOptions:
     dt_max: float = math.inf  # [s]
     max_erosion_increment: float = 0.02  # target max change of m_e per step [-]
     bound_tolerance: float = 1e-10  # allowed round-off outside the bounds of c
-    flow_solver: str = "amg"
+    flow_solver: str = "auto"  # "auto" (LU for small 2D meshes, else AMG), "amg" or "lu": see DarcyFlow
     pressure_degree: int = 1
     stagger: bool = True  # mechanics on: iterate flow-erosion and mechanics to stagger_tol
     stagger_tol: float = 1e-6  # on the change of p'/max p', eta and the volumetric strain

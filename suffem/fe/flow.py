@@ -5,14 +5,17 @@
 - k(phi) by Kozeny-Carman (suffem.permeability, the same definition as the core),
   rho_bar(c) by Eq. 9; both enter as coefficients of forms compiled once.
 - Solved by CG with algebraic multigrid (hypre BoomerAMG where PETSc has it,
-  else GAMG); the matrix is re-assembled into the same storage each solve.
+  else GAMG), or by LU for small 2D meshes (solver "auto"); the matrix is
+  re-assembled into the same storage each solve.
 - Boundary conditions by facet-group name: prescribed pressure [Pa] or
   hydraulic head [m] (Dirichlet), a reservoir level [m] (the head where the face
   lies below the level, no flow above it: a face that floods as the reservoir
   fills), a seepage face with a tail-water level [m] (the head of the tail water
   below it; above it p_w = 0 where water leaves and no flow where it would enter,
-  found by an active-set iteration), prescribed inflow flux [m/s] (Neumann), and
-  no flow everywhere else.
+  found by an active-set iteration), prescribed inflow flux [m/s] (Neumann), a
+  leaking lining or skin (Robin: outflow q.n = C (p_w - p_in)/(rho_f g), C the
+  lining's conductance k_l/t_l [1/s], p_in the pressure behind it [Pa]), and no flow
+  everywhere else.
 - Unconfined seepage (``unconfined=UnconfinedSeepage(...)``): the permeability
   falls with the pressure head above the phreatic surface (a relative
   permeability k_r(h_p) per cell, suffem.permeability), found by a relaxed
@@ -36,12 +39,14 @@ from ..errors import SuffemInputError
 from ..permeability import kozeny_carman_factor, suspension_density
 from ..mathops import ufl_ops
 from . import compat
+from .anderson import AndersonMixing
 from .domain import Domain
 from .petsc_support import has_hypre
 
-BC_KINDS = ("pressure", "head", "reservoir", "seepage", "flux")
+BC_KINDS = ("pressure", "head", "reservoir", "seepage", "flux", "leakage")
 DIRICHLET_KINDS = ("pressure", "head", "reservoir", "seepage")
 RELATIVE_PERMEABILITY_LAWS = ("residual", "van-genuchten")
+AUTO_LU_DOFS_2D = 50_000  # solver="auto": a direct solve below this many pressure dofs in 2D
 STANDARD_GRAVITY = 9.81  # [m/s2], turns pressure into head when the scene has no gravity
 
 
@@ -50,13 +55,16 @@ class FlowBC:
     """One boundary condition: ``kind`` in BC_KINDS on facet group ``boundary``.
 
     ``value`` is a float or a callable of time t [s] (a schedule): pressure [Pa], head [m],
-    reservoir or tail-water level [m] (reservoir, seepage) or inflow flux [m/s] (positive
-    into the domain).
+    reservoir or tail-water level [m] (reservoir, seepage), inflow flux [m/s] (positive
+    into the domain) or the pressure behind a leaking lining [Pa] (leakage).
+    ``conductance`` [1/s] (leakage only): the lining's permeability over its thickness,
+    k_l / t_l, so that the outflow is conductance * (head difference across the lining).
     """
 
     boundary: str
     kind: str
     value: object
+    conductance: float = 0.0
 
     def at(self, t: float) -> float:
         return float(self.value(t)) if callable(self.value) else float(self.value)
@@ -85,6 +93,7 @@ class UnconfinedSeepage:
     relaxation: float = 0.5
     tolerance: float = 1e-8
     max_iterations: int = 200
+    anderson_depth: int = 5  # Anderson acceleration of the Picard iteration (0: relaxed Picard only)
 
     def validate(self) -> None:
         if self.law not in RELATIVE_PERMEABILITY_LAWS:
@@ -94,7 +103,8 @@ class UnconfinedSeepage:
                   ("transition", bool(np.all(np.asarray(self.transition) > 0.0)), "> 0 m"),
                   ("alpha", self.alpha > 0.0, "> 0 1/m"),
                   ("n", self.n > 1.0, "> 1"), ("relaxation", 0.0 < self.relaxation <= 1.0, "in (0, 1]"),
-                  ("tolerance", self.tolerance > 0.0, "> 0"), ("max_iterations", self.max_iterations >= 1, ">= 1")]
+                  ("tolerance", self.tolerance > 0.0, "> 0"), ("max_iterations", self.max_iterations >= 1, ">= 1"),
+                  ("anderson_depth", int(self.anderson_depth) == self.anderson_depth >= 0, "an integer >= 0")]
         for name, ok, allowed in checks:
             if not ok:
                 raise SuffemInputError(f"unconfined.{name}: must be {allowed} (got {getattr(self, name)!r})")
@@ -123,7 +133,7 @@ class DarcyFlow:
     """The pressure problem on ``domain`` for given porosity and concentration Functions."""
 
     def __init__(self, domain: Domain, fluid: FluidProperties, phi, c, bcs: list[FlowBC],
-                 degree: int = 1, source=None, solver: str = "amg", rtol: float = 1e-12,
+                 degree: int = 1, source=None, solver: str = "auto", rtol: float = 1e-12,
                  unconfined: UnconfinedSeepage | None = None):
         if int(degree) != degree or degree < 1:
             raise SuffemInputError(f"flow.pressure_degree: must be an integer >= 1 (got {degree!r})")
@@ -145,10 +155,13 @@ class DarcyFlow:
                     f"returning one (got {bc.value!r})") from None
             if not np.isfinite(value):
                 raise SuffemInputError(f"flow boundary {bc.boundary!r}: value must be finite (got {value!r})")
-        if not any(bc.kind in DIRICHLET_KINDS for bc in bcs) and fluid.storage == 0.0:
+            if bc.kind == "leakage" and not (np.isfinite(bc.conductance) and bc.conductance > 0.0):
+                raise SuffemInputError(f"flow boundary {bc.boundary!r}: a leakage condition needs conductance "
+                                       f"> 0 [1/s] (k_lining / thickness; got {bc.conductance!r})")
+        if not any(bc.kind != "flux" for bc in bcs) and fluid.storage == 0.0:
             raise SuffemInputError(
-                "flow boundaries: at least one 'pressure', 'head', 'reservoir' or 'seepage' condition is needed "
-                "to fix the pressure (or a storage term)"
+                "flow boundaries: at least one 'pressure', 'head', 'reservoir', 'seepage' or 'leakage' condition "
+                "is needed to fix the pressure (or a storage term)"
             )
         if unconfined is not None:
             unconfined.validate()
@@ -194,20 +207,32 @@ class DarcyFlow:
         self.source = source
         if source is not None:
             L += source * v * dx
-        self.flux_constants = {}
+        self.flux_constants = {}  # inflow [m/s] of a flux group, pressure behind a leaking one [Pa]
+        leakage = 0  # the Robin terms C/(rho_f g) (p - p_in) v ds of the leaking groups
         for bc in bcs:
-            if bc.kind == "flux":
+            if bc.kind in ("flux", "leakage"):
                 const = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
                 self.flux_constants[bc.boundary] = const
-                L += const * v * ds(domain.facet_id(bc.boundary))
+                ds_group = ds(domain.facet_id(bc.boundary))
+            if bc.kind == "flux":
+                L += const * v * ds_group
+            elif bc.kind == "leakage":
+                # the head difference across the lining is (p - p_in)/(rho_f g) at any elevation
+                transfer = PETSc.ScalarType(bc.conductance / (fluid.rho_f * self.head_gravity))
+                a += transfer * u * v * ds_group
+                L += transfer * const * v * ds_group
+                leakage += transfer * (self.p - const) * v * ds_group
         self.a, self.L = dolfinx.fem.form(a), dolfinx.fem.form(L)
-        # the residual form R(p; v): its value at boundary dofs is the discharge through them
+        # the residual form R(p; v) of the interior: its value at boundary dofs is the discharge
+        # through them (through a leaking group that is the Robin flux, as R + leakage = 0 there)
         residual = ufl.inner(self.mobility * (ufl.grad(self.p) - self.rho_bar * self.g_vec), ufl.grad(v)) * dx
         if fluid.storage > 0.0:
             residual += fluid.storage / self.dt * (self.p - self.p_old) * v * dx
         if source is not None:
             residual -= source * v * dx
         self.residual = dolfinx.fem.form(residual)
+        # the whole equation's residual, zero at every free dof of a converged solution
+        self._equation_residual = self.residual if leakage == 0 else dolfinx.fem.form(residual + leakage)
         self._fixed_dofs = []  # local dofs with a prescribed pressure, per condition
         self._dirichlet = self._build_dirichlet()
         self._time, self._seepage_start = 0.0, True
@@ -276,12 +301,22 @@ class DarcyFlow:
         return bool(self.domain.comm.allreduce(changed, op=_mpi_lor()))
 
     def _make_solver(self, solver: str, rtol: float):
+        """"lu", "amg" (CG + BoomerAMG, else GAMG) or "auto": LU for a 2D mesh with at most
+        AUTO_LU_DOFS_2D pressure dofs, AMG otherwise (measured on Debian's reference BLAS, one
+        rank: LU 3.6 ms against 11 ms at 2.6k dofs, 0.16 s against 0.25 s at 40k, break-even
+        near 100k; in 3D the fill of LU grows much faster)."""
+        if solver == "auto":
+            dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
+            solver = "lu" if self.domain.tdim == 2 and dofs <= AUTO_LU_DOFS_2D else "amg"
+        self.solver = solver
         ksp = PETSc.KSP().create(self.domain.comm)
         ksp.setOperators(self.A)
         pc = ksp.getPC()
         if solver == "lu":
             ksp.setType("preonly")
             pc.setType("lu")
+            if self.domain.comm.size > 1:  # PETSc's own LU is serial
+                pc.setFactorSolverType("mumps")
         elif solver == "amg":
             ksp.setType("cg")
             if has_hypre():
@@ -291,7 +326,7 @@ class DarcyFlow:
                 pc.setType("gamg")
             ksp.setTolerances(rtol=rtol, atol=1e-30, max_it=1000)
         else:
-            raise SuffemInputError(f"flow solver: {solver!r} unknown; allowed: amg, lu")
+            raise SuffemInputError(f"flow solver: {solver!r} unknown; allowed: auto, amg, lu")
         ksp.setFromOptions()
         return ksp
 
@@ -347,7 +382,7 @@ class DarcyFlow:
                                                    self._fixed_dofs[k]).astype(np.int32))
         self._seepage_start = False
         for name, const in self.flux_constants.items():
-            const.value = next(bc.at(t) for bc in self.bcs if bc.boundary == name and bc.kind == "flux")
+            const.value = next(bc.at(t) for bc in self.bcs if bc.boundary == name)
 
     def solve(self) -> int:
         """Solve for p_w with the current phi, c; returns the Krylov iterations.
@@ -363,6 +398,9 @@ class DarcyFlow:
         krylov = 0
         previous = self.p.x.array.copy()
         relaxation, last_update = opt.relaxation, np.inf
+        mixer = None
+        if self.unconfined is not None and opt.anderson_depth > 0:
+            mixer = AndersonMixing(self.domain.comm, self.V0.dofmap.index_map.size_local, int(opt.anderson_depth))
         for iteration in range(1, opt.max_iterations + 1):
             krylov += self._solve_linear()
             kr_change = 0.0
@@ -373,11 +411,20 @@ class DarcyFlow:
                 log_kr = np.log(self.k_r.x.array)
                 kr_change = self.domain.comm.allreduce(float(np.max(np.abs(target - log_kr), initial=0.0)),
                                                        op=_mpi_max())
-                relaxation = (max(0.5 * relaxation, 0.02) if kr_change > last_update
-                              else min(1.25 * relaxation, opt.relaxation))
+                grew = kr_change > last_update
+                relaxation = max(0.5 * relaxation, 0.02) if grew else min(1.25 * relaxation, opt.relaxation)
                 last_update = kr_change
-                self.k_r.x.array[:] = np.exp(log_kr + relaxation * (target - log_kr))
+                if mixer is None:
+                    log_kr = log_kr + relaxation * (target - log_kr)
+                else:
+                    if grew:  # the secant model misled the last step: start it afresh
+                        mixer.reset()
+                    log_kr = mixer.update(log_kr, target, relaxation)
+                # an extrapolated iterate may leave the law's range [k_residual, 1]
+                self.k_r.x.array[:] = np.exp(np.clip(log_kr, np.log(opt.k_residual), 0.0))
             faces_changed = self._update_seepage_faces()
+            if faces_changed and mixer is not None:
+                mixer.reset()  # another active set: another fixed-point map
             local = np.array([np.max(np.abs(self.p.x.array - previous), initial=0.0),
                               np.max(np.abs(self.p.x.array), initial=0.0), kr_change])
             change = np.empty_like(local)
@@ -454,7 +501,7 @@ class DarcyFlow:
     def relative_residual(self) -> float:
         """Residual of the pressure equation at the free dofs with the current coefficients,
         relative to the fluxes at the Dirichlet dofs [-]: zero for a consistent solution."""
-        vec = dolfinx.fem.petsc.assemble_vector(self.residual)
+        vec = dolfinx.fem.petsc.assemble_vector(self._equation_residual)
         vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         n = self.V.dofmap.index_map.size_local
         with vec.localForm() as local:

@@ -149,14 +149,17 @@ def build_model(scene: dict, domain) -> SuffusionModel:
         cfg = scene["unconfined"]
         transition = cfg["transition_m"] or 2.0 * _cell_sizes(domain)
         unconfined = UnconfinedSeepage(law=cfg["law"], k_residual=cfg["k_residual"], transition=transition,
-                                       alpha=cfg["alpha_1_m"], n=cfg["n"], relaxation=cfg["relaxation"])
+                                       alpha=cfg["alpha_1_m"], n=cfg["n"], relaxation=cfg["relaxation"],
+                                       anderson_depth=int(cfg["anderson_depth"]))
     options = CouplingOptions(
         transport=physics["transport"], scheme=solver["transport_scheme"], dispersion=solver["dispersion_m2_s"],
         gravity=physics["gravity"], iterate=solver["coupling"] == "iterated", coupling_tol=solver["coupling_tol"],
         dt_initial=t["dt_initial_s"], dt_min=t["dt_min_s"], dt_max=t["dt_max_s"],
         max_erosion_increment=solver["max_erosion_increment"], pressure_degree=int(solver["pressure_degree"]),
-        stagger=solver["stagger"] == "iterated", stagger_tol=solver["stagger_tol"], unconfined=unconfined)
-    bcs = [FlowBC(group, bc["kind"], _time_function(scene, bc)) for group, bc in scene["flow"]["boundary"].items()]
+        stagger=solver["stagger"] == "iterated", stagger_tol=solver["stagger_tol"], unconfined=unconfined,
+        flow_solver=solver["flow_solver"])
+    bcs = [FlowBC(group, bc["kind"], _time_function(scene, bc), conductance=bc["conductance_1_s"] or 0.0)
+           for group, bc in scene["flow"]["boundary"].items()]
     materials, single = _materials(scene, domain)
     pset = (single or next(iter(materials.values()))).pset
     mechanics = None
@@ -205,6 +208,7 @@ def describe_model(model) -> dict:
             model.mechanics.V.dofmap.index_map.size_local * model.mechanics.V.dofmap.index_map_bs, op=MPI.SUM)),
         "unconfined": model.flow.unconfined is not None,
         "cells": model.domain.comm.allreduce(model.n_owned, op=MPI.SUM),
+        "flow_solver": model.flow.solver,  # what "auto" chose
     }
 
 

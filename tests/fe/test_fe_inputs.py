@@ -73,7 +73,7 @@ def test_facet_group_the_mesh_lacks(domain, pset, build):
 
 @pytest.mark.parametrize("bcs", [[], [FlowBC("left", "flux", 1e-5)]], ids=["none", "flux only"])
 def test_no_pressure_or_head_bc(domain, pset, bcs):
-    match = r"flow boundaries: at least one 'pressure', 'head', 'reservoir' or 'seepage' condition is needed"
+    match = r"flow boundaries: at least one 'pressure', 'head', 'reservoir', 'seepage' or 'leakage' condition is needed"
     with pytest.raises(SuffemInputError, match=match):
         DarcyFlow(domain, fluid(), 0.35, 0.0, bcs)
     with pytest.raises(SuffemInputError, match=match):
@@ -81,7 +81,7 @@ def test_no_pressure_or_head_bc(domain, pset, bcs):
 
 
 def test_unknown_flow_solver(domain, pset):
-    with pytest.raises(SuffemInputError, match=r"flow solver: 'mumps' unknown; allowed: amg, lu"):
+    with pytest.raises(SuffemInputError, match=r"flow solver: 'mumps' unknown; allowed: auto, amg, lu"):
         model(domain, pset, options=CouplingOptions(flow_solver="mumps"))
 
 

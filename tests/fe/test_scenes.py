@@ -194,6 +194,26 @@ def test_tunnel_erodes_most_next_to_the_drained_lining():
     assert abs(model.fines_balance_error()) < 1e-12
 
 
+def test_a_leaking_lining_takes_part_of_the_head_and_less_fines_erode():
+    """The same tunnel with the drained and the leaking (Robin) lining, 2 h. The lining's
+    resistance k / (C r) = 1 takes part of the head: measured inflow ratio 0.68, and the peak
+    eroded fraction (next to the lining) 0.76 of the drained one; far away erosion hardly changes."""
+    runs = {}
+    for name in ("tunnel_drained", "tunnel_leaking"):
+        raw = shipped(name, mesh={"generator": "tunnel", "parameters": COARSE_TUNNEL},
+                      time={"unit": "h", "end": 2.0, "dt_initial": 0.005, "dt_max": 0.5})
+        _, model = built(raw)
+        model.run(2 * 3600.0)
+        q = model.discharge
+        assert abs(sum(q.values())) < 1e-8 * q["lining"]  # water balance
+        assert abs(model.fines_balance_error()) < 1e-12
+        peak = model.domain.comm.allreduce(float(model.m_e.x.array[: model.n_owned].max()), op=MPI.MAX)
+        runs[name] = (q["lining"], peak)
+    (q_drained, peak_drained), (q_leaking, peak_leaking) = runs["tunnel_drained"], runs["tunnel_leaking"]
+    assert 0.6 < q_leaking / q_drained < 0.75
+    assert 0.0 < peak_leaking < 0.85 * peak_drained
+
+
 def test_random_initial_field_has_its_statistics_and_is_partition_free():
     from suffem.random_fields import gaussian_random_field
 
