@@ -3,9 +3,10 @@
 #   docker build -f docker/Dockerfile -t suffem .     (from the repository root)
 #   docker run --rm suffem                           (runs the test suite)
 #
-# The image brings DOLFINx, petsc4py, mpi4py, numpy and gmsh (in its Python environment, the
-# venv /dolfinx-env on v0.9.0). suffem is installed on top of it with numpy held at the
-# image's version, as tools/run does with Debian's numpy.
+# The image brings DOLFINx, petsc4py, mpi4py and numpy (in its Python environment, the venv
+# /dolfinx-env on v0.9.0). suffem is installed on top of it with numpy held at the image's
+# version, as tools/run does with Debian's numpy. Not built yet: the machines this was
+# written on have no Docker engine.
 FROM ghcr.io/fenics/dolfinx/dolfinx:v0.9.0
 
 ENV PIP_NO_CACHE_DIR=1 \
@@ -19,7 +20,8 @@ WORKDIR /src
 COPY . /src
 
 # 1. Pin numpy (and scipy, matplotlib where the image has them) to the image's versions.
-# 2. Add what suffem imports that the image may lack, under those pins.
+# 2. Add what suffem imports that the image may lack, under those pins (the PyPI gmsh wheel
+#    loads X and OpenGL libraries even when it never opens a window: apt brings them).
 # 3. Install suffem with its test extra, under the same pins.
 RUN set -eux; \
     for n in numpy scipy matplotlib; do \
@@ -31,6 +33,12 @@ RUN set -eux; \
     for m in scipy matplotlib meshio h5py gmsh; do \
       python3 -c "import $m" 2>/dev/null || missing="$missing $m"; \
     done; \
+    case "$missing" in *gmsh*) \
+      apt-get update; \
+      DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
+        libglu1-mesa libxcursor1 libxft2 libxinerama1 libgomp1; \
+      rm -rf /var/lib/apt/lists/*;; \
+    esac; \
     if [ -n "$missing" ]; then python3 -m pip install -c /etc/suffem-constraints.txt $missing; fi; \
     python3 -m pip install -c /etc/suffem-constraints.txt '.[test]'; \
     python3 -c "import dolfinx, numpy, suffem; print('dolfinx', dolfinx.__version__, 'numpy', numpy.__version__)"; \
