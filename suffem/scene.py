@@ -257,9 +257,6 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
                                "condition is needed to fix the pressure")
 
     if physics["mechanics"]:
-        if len(zones) > 1:
-            raise SuffemInputError(f"physics.mechanics: one material only for now (got {len(zones)} zones: "
-                                   f"{', '.join(zones)})")
         scene["mechanics"] = validate(scene["mechanics"], MECHANICS_SCHEMA, "mechanics")
         scene["mechanics"]["boundary"] = {
             name: validate(entry, {"group": Key("string", default=name), **MECHANICS_BC_SCHEMA},

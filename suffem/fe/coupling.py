@@ -235,10 +235,6 @@ class SuffusionModel:
                               source=water_source, solver=opt.flow_solver, unconfined=opt.unconfined)
         self.mechanics = None
         if mechanics is not None:
-            if len(self.zones) > 1:
-                raise SuffemInputError(
-                    f"mechanics: one material only for now (got {len(self.zones)} zones); "
-                    "run the zoned scene without mechanics")
             from .mechanics import SkeletonMechanics
 
             solver = mechanics.solver
@@ -248,8 +244,10 @@ class SuffusionModel:
                 # reference BLAS, benchmarks/README.md)
                 cells = domain.comm.allreduce(self.n_owned, op=MPI.SUM)
                 solver = "lu" if cells < AUTO_LU_CELLS else "gmres"
+            par = (pset.require_mechanics() if len(self.zones) == 1
+                   else [(material.pset.require_mechanics(), cells) for cells, material, _ in self.zones])
             self.mechanics = SkeletonMechanics(
-                domain, pset.require_mechanics(), mechanics.bcs, e0, fc0, mechanics.initial_stress,
+                domain, par, mechanics.bcs, e0, fc0, mechanics.initial_stress,
                 degree=mechanics.degree, quadrature_degree=mechanics.quadrature_degree,
                 pore_pressure=self.flow.p, seepage_force=mechanics.seepage_force, solver=solver,
                 **(mechanics.solver_options or {}))

@@ -240,10 +240,27 @@ def _check_option(name, ok, allowed, got):
         raise SuffemInputError(f"mechanics.{name}: must be {allowed} (got {got!r})")
 
 
+def _merge_by_points(pieces, index_sets, n_points):
+    """One array over n_points (or a tuple of them) from per-zone pieces and their points."""
+    first = pieces[0]
+    if isinstance(first, tuple):
+        merged = [_merge_by_points([piece[i] for piece in pieces], index_sets, n_points)
+                  for i in range(len(first))]
+        return type(first)._make(merged) if hasattr(first, "_make") else tuple(merged)
+    sample = np.asarray(first)
+    out = np.empty((n_points,) + sample.shape[1:], dtype=sample.dtype)
+    for piece, points in zip(pieces, index_sets):
+        out[points] = piece
+    return out
+
+
 # ---------------------------------------------------------------- the problem
 class SkeletonMechanics:
     """Quasi-static equilibrium of the skeleton with the critical-state model at the points.
 
+    par: the CriticalStateParameters of the whole domain, or one per zone as a list of
+    (CriticalStateParameters, local cells in DG0 dof order) covering every local cell: the
+    stress update then runs zone by zone (vectorised within each zone).
     e, fc: per-cell arrays (owned and ghost cells, DG0 dof order of
     ``compat.function_space(mesh, "DG", 0)``) or scalars, broadcast to the cell's points.
     initial_stress: a (6,) tension-positive Mandel effective stress [Pa], or a callable of the
@@ -270,7 +287,7 @@ class SkeletonMechanics:
     first, then ghosts); per-cell arrays in and out are in DG0 dof order (self.V0).
     """
 
-    def __init__(self, domain: Domain, par: CriticalStateParameters, bcs: list, e, fc, initial_stress, *,
+    def __init__(self, domain: Domain, par: CriticalStateParameters | list, bcs: list, e, fc, initial_stress, *,
                  degree: int = 2, quadrature_degree: int = 2, pore_pressure=None, seepage_force: bool = True,
                  body_force=None, solver: str = "lu", rtol: float = 1e-10, max_iterations: int = 25,
                  linear_rtol: float = 1e-6, amg: str = "auto", petsc_options: dict | None = None,
@@ -290,7 +307,7 @@ class SkeletonMechanics:
                       "an integer >= 1", max_iterations)
         _check_option("seepage_force", isinstance(seepage_force, (bool, np.bool_)), "True or False", seepage_force)
         validate_bcs(domain, bcs)
-        self.domain, self.par, self.bcs = domain, par, list(bcs)
+        self.domain, self.bcs = domain, list(bcs)
         self.rtol, self.max_iterations, self.linear_rtol = float(rtol), int(max_iterations), float(linear_rtol)
         mesh = domain.mesh
         self.mesh, self.comm, self.gdim = mesh, domain.comm, domain.gdim
@@ -319,6 +336,7 @@ class SkeletonMechanics:
         self._strain_expr = dolfinx.fem.Expression(eps_mandel(self.u, self.gdim), self.points)
 
         # ---- the material state
+        self._zones = self._point_zones(par)
         e_pts = self._per_point("e", e)
         fc_pts = self._per_point("fc", fc)
         self._check_e_fc(e_pts, fc_pts)
@@ -417,6 +435,35 @@ class SkeletonMechanics:
         self._require(bool(np.all(np.isfinite(fc_pts)) and np.all((fc_pts >= 0.0) & (fc_pts < 1.0))),
                       "mechanics fc: fines content must be finite and in [0, 1) in every cell")
 
+    def _point_zones(self, par) -> list:
+        """[(CriticalStateParameters, point indices or None for all)] from ``par``."""
+        if isinstance(par, CriticalStateParameters):
+            return [(par, None)]
+        zone_of_cell = np.full(self.n_cells, -1)
+        try:
+            for k, (zone_par, cells) in enumerate(par):
+                if not isinstance(zone_par, CriticalStateParameters):
+                    raise TypeError
+                zone_of_cell[np.asarray(cells, dtype=np.int64)] = k
+        except (TypeError, ValueError, IndexError):
+            raise SuffemInputError("mechanics par: must be CriticalStateParameters or a list of "
+                                   "(CriticalStateParameters, local cells in DG0 order)") from None
+        self._require(bool(np.all(zone_of_cell >= 0)),
+                      f"mechanics par: {int(np.count_nonzero(zone_of_cell < 0))} local cells belong to no zone")
+        zone_of_point = self._per_point("zone", zone_of_cell).astype(int)
+        return [(zone_par, np.nonzero(zone_of_point == k)[0]) for k, (zone_par, _) in enumerate(par)]
+
+    def _by_zone(self, law, state, *arrays):
+        """law(par, state, *arrays) for each zone's points, merged back into point order.
+
+        ``state`` (a MaterialState or None) and ``arrays`` are over all points; the result may
+        be an array over the points or a (named) tuple of them."""
+        if len(self._zones) == 1:
+            return law(self._zones[0][0], state, *arrays)
+        pieces = [law(par, None if state is None else MaterialState(*(f[pts] for f in state)),
+                      *(a[pts] for a in arrays)) for par, pts in self._zones]
+        return _merge_by_points(pieces, [pts for _, pts in self._zones], self.n_points)
+
     def _point_dofs(self, Q):
         dofs = compat.cell_dofs(Q).reshape(-1)
         return None if np.array_equal(dofs, np.arange(dofs.size)) else dofs
@@ -465,7 +512,7 @@ class SkeletonMechanics:
         self._require(bool(np.all(p > 0.0)),
                       f"mechanics initial_stress: the mean effective stress p' must be > 0 at every point "
                       f"(tension positive Mandel: trace < 0); min p' = {p.min() if p.size else 0.0:.6g} Pa")
-        _, _, k_p, M_p, _ = step_moduli(state, self.par)
+        _, _, k_p, M_p, _ = self._by_zone(lambda par, state: step_moduli(state, par), state)
         eta = q / p
         k = int(np.argmax(eta / M_p)) if p.size else None
         example = "" if k is None else f" (e.g. q/p' = {eta[k]:.4g} >= M_p = {M_p[k]:.4g})"
@@ -721,7 +768,11 @@ class SkeletonMechanics:
         e_pts, fc_pts = self._per_point("e", e_cell), self._per_point("fc", fc_cell)
         self._check_e_fc(e_pts, fc_pts)
         p = invariants(self._state.sigma)[0]
-        compliance_change = 1.0 / bulk_modulus(e_pts, p, self.par) - 1.0 / bulk_modulus(self._e_reference, p, self.par)
+
+        def compliance(e):  # 1/K(e, p') [1/Pa], zone by zone
+            return 1.0 / self._by_zone(lambda par, _, e, p: bulk_modulus(e, p, par), None, e, p)
+
+        compliance_change = compliance(e_pts) - compliance(self._e_reference)
         d_eps_v = -p * compliance_change  # tension positive: a compaction when K falls
         self._eps_softening = (d_eps_v / 3.0)[:, None] * IDENTITY
         self._state = self._state._replace(e=e_pts, fc=fc_pts)
@@ -915,7 +966,8 @@ class SkeletonMechanics:
         tic = time.perf_counter()
         d_eps = self._eps_trial - self._eps_committed
         mechanical = d_eps if self._eps_softening is None else d_eps - self._eps_softening
-        state, tangent, info = stress_update(self._state, mechanical, self.par)
+        state, tangent, info = self._by_zone(lambda par, state, d_eps: stress_update(state, d_eps, par),
+                                             self._state, mechanical)
         # e follows the whole volumetric strain, the softening part included (Eq. 20)
         state = state._replace(e=self._state.e + (1.0 + self._state.e) * (d_eps[:, 0] + d_eps[:, 1] + d_eps[:, 2]))
         sec["return_mapping"] += time.perf_counter() - tic
