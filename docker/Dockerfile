@@ -22,7 +22,8 @@ COPY . /src
 # 1. Pin numpy (and scipy, matplotlib where the image has them) to the image's versions.
 # 2. Add what suffem imports that the image may lack, under those pins (the PyPI gmsh wheel
 #    loads X and OpenGL libraries even when it never opens a window: apt brings them).
-# 3. Install suffem with its test extra, under the same pins.
+# 3. Install suffem with its test and pictures extras (pyvista draws through EGL, offscreen),
+#    under the same pins.
 RUN set -eux; \
     for n in numpy scipy matplotlib; do \
       python3 -c "import importlib.metadata as m; print('$n==' + m.version('$n'))" 2>/dev/null || true; \
@@ -40,7 +41,10 @@ RUN set -eux; \
       rm -rf /var/lib/apt/lists/*;; \
     esac; \
     if [ -n "$missing" ]; then python3 -m pip install -c /etc/suffem-constraints.txt $missing; fi; \
-    python3 -m pip install -c /etc/suffem-constraints.txt '.[test]'; \
+    apt-get update; \
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libegl1 libgl1-mesa-dri; \
+    rm -rf /var/lib/apt/lists/*; \
+    python3 -m pip install -c /etc/suffem-constraints.txt '.[test,pictures]'; \
     python3 -c "import dolfinx, numpy, suffem; print('dolfinx', dolfinx.__version__, 'numpy', numpy.__version__)"; \
     rm -rf /src/build /src/*.egg-info
 

@@ -86,13 +86,57 @@ def _run(args) -> int:
 
 # ---------------------------------------------------------------- plot
 def _plot(args) -> int:
-    """history.png from a run's integrals.csv (the figure `suffem run` draws at the end)."""
+    """history.png from a run's integrals.csv (the figure `suffem run` draws at the end), or with
+    --fields pictures of fields from its fields.xdmf (suffem.pictures), or with --list what that holds."""
+    csv_path, xdmf_path = _run_outputs(args.run)
+    if args.list:
+        from .pictures import describe
+
+        print(describe(xdmf_path))
+        return 0
+    if args.fields is None:
+        given = _given(args, _PICTURE_OPTIONS)
+        if given:
+            raise SuffemInputError(f"plot: {', '.join(given)} only go with --fields (the pictures of fields)")
+        return _plot_history(csv_path, args)
+    given = _given(args, ("out", "title"))
+    if given:
+        raise SuffemInputError(f"plot: {', '.join(given)} only go with the history, not with --fields "
+                               f"(the pictures go to --out-dir)")
+    from .pictures import write_pictures
+
+    out_dir = Path(args.out_dir) if args.out_dir else xdmf_path.parent / "pictures"
+    for picture in write_pictures(xdmf_path, args.fields, args.times or "end", out_dir,
+                                  size=args.size or (1000, 700), view=args.view or "clip",
+                                  common_range=args.common_range, up=args.up or "z"):
+        print(f"wrote {picture.path}")
+    return 0
+
+
+# the options of the pictures of fields (default None or False when not given)
+_PICTURE_OPTIONS = ("times", "out_dir", "size", "view", "up", "common_range")
+
+
+def _given(args, options) -> list[str]:
+    """The options among ``options`` given on the command line, as typed: ['--out-dir']."""
+    return [f"--{k.replace('_', '-')}" for k in options if getattr(args, k) not in (None, False, "")]
+
+
+def _run_outputs(run: str) -> tuple[Path, Path]:
+    """(integrals.csv, fields.xdmf) of a run directory, or of the folder of the file given."""
+    path = Path(run)
+    if path.is_dir() or not path.suffix:  # a directory, or one that is not there
+        return path / "integrals.csv", path / "fields.xdmf"
+    if path.suffix == ".xdmf":
+        return path.with_name("integrals.csv"), path
+    return path, path.with_name("fields.xdmf")
+
+
+def _plot_history(path: Path, args) -> int:
     import csv
 
     from .fe.scene_model import history_figure
 
-    path = Path(args.run)
-    path = path / "integrals.csv" if path.is_dir() else path
     if not path.exists():
         raise SuffemInputError(f"plot: {path} does not exist; give a run directory or its integrals.csv")
     with path.open() as handle:
@@ -103,6 +147,52 @@ def _plot(args) -> int:
     out = Path(args.out) if args.out else path.with_name("history.png")
     print(f"wrote {history_figure(rows, out, args.title or path.parent.name)}")
     return 0
+
+
+def _picture_size(text: str) -> tuple:
+    """'1000x700' -> (1000, 700)."""
+    width, sep, height = text.lower().partition("x")
+    if not (sep and width.isdigit() and height.isdigit()):
+        raise argparse.ArgumentTypeError(f"WIDTHxHEIGHT in pixels expected, e.g. 1000x700 (got {text!r})")
+    return int(width), int(height)
+
+
+def _add_plot(sub) -> None:
+    """``suffem plot RUN [--fields NAMES --times TIMES ...]``."""
+    import textwrap
+
+    from .pictures import known_fields_text
+
+    p = sub.add_parser(
+        "plot", help="PNGs of a run: its integrals against time (CSV), or pictures of fields (XDMF)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Without --fields: history.png, the run's integrals against time, from integrals.csv.\n"
+                    "With --fields: one PNG per (field, time) from fields.xdmf, drawn offscreen by pyvista\n"
+                    "(pip extra suffem[pictures]; tools/run installs it), named FIELD_tSECONDSs.png: a 2D\n"
+                    "mesh seen flat, a 3D mesh cut in half through its centre (--view surface: its outside),\n"
+                    "a colour bar, and a title with the field, its unit and the time.\n\n"
+                    "  suffem plot output/dam_core --fields eroded_fraction,conductivity --times 0,6h,end\n"
+                    "  suffem plot output/dam_core --list        # the fields and times the run wrote\n\n"
+                    + textwrap.fill("Fields (the file's name, or the alias in parentheses): " + known_fields_text() + ".",
+                                    width=88))
+    p.add_argument("run", help="the output directory of `suffem run`, or its integrals.csv or fields.xdmf")
+    p.add_argument("--out", help="PNG file of the history (default: history.png beside the CSV)")
+    p.add_argument("--title", default="", help="title of the history (default: the run directory's name)")
+    p.add_argument("--fields", metavar="NAMES",
+                   help="comma-separated fields to draw from fields.xdmf instead of the history, or 'all'")
+    p.add_argument("--times", metavar="TIMES",
+                   help="comma-separated times written in fields.xdmf: seconds, or with a unit s, min, h, d "
+                        "(6h, 90min); 'end' the last, 'all' every one (default: end)")
+    p.add_argument("--list", action="store_true", help="list the fields and times in fields.xdmf, and stop")
+    p.add_argument("--out-dir", metavar="DIR", help="folder of the pictures (default: pictures/ beside fields.xdmf)")
+    p.add_argument("--size", type=_picture_size, metavar="WxH", help="picture size in pixels (default: 1000x700)")
+    p.add_argument("--view", choices=("clip", "surface"),
+                   help="3D meshes: cut in half through the centre (clip, the default) or the outside (surface)")
+    p.add_argument("--up", choices=("x", "y", "z"),
+                   help="3D meshes: the vertical axis (default: z, as in the cylinder; the 3D dam has y up)")
+    p.add_argument("--common-range", action="store_true",
+                   help="one colour range per field over the chosen times (default: each picture its min to max)")
+    p.set_defaults(handler=_plot)
 
 
 # ---------------------------------------------------------------- rev
@@ -250,11 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exit 1 when the soil failed during the run (default: a reported event, exit 0)")
     p.set_defaults(handler=_run)
 
-    p = sub.add_parser("plot", help="PNG of a run's integrals against time (from integrals.csv)")
-    p.add_argument("run", help="the output directory of `suffem run`, or its integrals.csv")
-    p.add_argument("--out", help="PNG file (default: history.png beside the CSV)")
-    p.add_argument("--title", default="")
-    p.set_defaults(handler=_plot)
+    _add_plot(sub)
 
     p = sub.add_parser("rev", help="REV suffusion test at constant stress (paper Sec. 3.4, 4.2)",
                        description="Run a REV suffusion test described by a TOML run file; "
