@@ -523,9 +523,69 @@ def build_tunnel(gmsh, width: float = 60.0, depth: float = 40.0, radius: float =
     return {"facets": facet_names, "cells": cell_names, "gdim": 2}
 
 
+# ---------------------------------------------------------------- level ground
+GROUND_FACETS = {"ground_surface": 1, "sides": 2, "bottom": 3}
+
+
+def ground_layout(width: float, depth: float, layer_depths: tuple, size: float) -> dict:
+    """The checked geometry of :func:`build_ground`: layer bands and cell-group names (no gmsh)."""
+    layer_depths = tuple(layer_depths)
+    _finite_numbers(dict(width=width, depth=depth, layer_depths=layer_depths, size=size))
+    _positive(width=width, depth=depth, size=size)
+    previous = 0.0
+    for d in layer_depths:
+        _require(previous < d < depth, "layer_depths",
+                 f"increasing depths of layer interfaces strictly between 0 and depth = {depth:g} m", layer_depths)
+        previous = d
+    tops, bottoms = (0.0,) + layer_depths, layer_depths + (depth,)
+    names = ["ground"] if not layer_depths else [f"layer_{k}" for k in range(1, len(tops) + 1)]
+    return {"bands": list(zip(names, tops, bottoms)), "scale": max(width, depth)}
+
+
+def build_ground(gmsh, width: float = 20.0, depth: float = 10.0, layer_depths: tuple = (3.0,),
+                 size: float = 0.5) -> dict:
+    """A level ground of horizontal layers, plane strain / plane flow (x-y).
+
+    Coordinates: x from -width/2 to width/2, y up with the ground surface at y = 0 and the
+    bottom at y = -depth. Cell groups ``layer_1`` (the top layer) to ``layer_{n+1}`` (or
+    ``ground`` without interfaces); facet groups ``ground_surface``, ``sides``, ``bottom``.
+    A K0 stress with each layer's weight is in equilibrium here: the ground for upward
+    seepage under a blanket, and for checking the mechanics' self-weight.
+    """
+    layout = ground_layout(width, depth, layer_depths, size)
+    occ = gmsh.model.occ
+    bands = layout["bands"]
+    rects = [occ.addRectangle(-width / 2, -bottom, 0.0, width, bottom - top) for _, top, bottom in bands]
+    pieces = [(2, r) for r in rects]
+    if len(pieces) > 1:
+        pieces, _ = occ.fragment(pieces[:1], pieces[1:])
+    occ.synchronize()
+    tol = 1e-7 * layout["scale"]
+    cells = {name: [] for name, _, _ in bands}
+    for dim, tag in pieces:
+        y = occ.getCenterOfMass(dim, tag)[1]
+        cells[next(n for n, top, bottom in bands if -bottom - tol <= y <= -top + tol)].append(tag)
+
+    def classify(x, y, z):
+        if abs(y) < tol:
+            return "ground_surface"
+        if abs(y + depth) < tol:
+            return "bottom"
+        if abs(abs(x) - width / 2) < tol:
+            return "sides"
+        return None
+
+    facets = _classify_boundary(gmsh, pieces, classify)
+    gmsh.model.mesh.setSize(gmsh.model.getEntities(0), size)
+    facet_names = _add_groups(gmsh, 1, facets, GROUND_FACETS)
+    cell_names = _add_groups(gmsh, 2, cells, {name: k for k, name in enumerate(cells, start=1)})
+    gmsh.model.mesh.generate(2)
+    return {"facets": facet_names, "cells": cell_names, "gdim": 2}
+
+
 # ---------------------------------------------------------------- registry
-GENERATORS = {"cylinder": build_cylinder, "dam": build_dam, "tunnel": build_tunnel}
-_LAYOUTS = {"cylinder": _cylinder_layout, "dam": dam_layout, "tunnel": tunnel_layout}
+GENERATORS = {"cylinder": build_cylinder, "dam": build_dam, "tunnel": build_tunnel, "ground": build_ground}
+_LAYOUTS = {"cylinder": _cylinder_layout, "dam": dam_layout, "tunnel": tunnel_layout, "ground": ground_layout}
 
 #: {generator: {parameter: (unit, help)}}: the ``suffem mesh NAME`` options.
 PARAMETERS = {
@@ -563,6 +623,12 @@ PARAMETERS = {
         "size": ("m", "mesh size far from the tunnel"),
         "size_near": ("m", "mesh size on the lining"),
         "refine_distance": ("m", "distance from the lining over which the size grows to size"),
+    },
+    "ground": {
+        "width": ("m", "model width, x from -width/2 to width/2"),
+        "depth": ("m", "model depth below the ground surface y = 0"),
+        "layer_depths": ("m", "comma-separated depths of layer interfaces (empty: one 'ground' zone)"),
+        "size": ("m", "mesh size"),
     },
 }
 

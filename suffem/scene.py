@@ -126,9 +126,14 @@ MECHANICS_BC_SCHEMA = {
 }
 MECHANICS_SCHEMA = {
     "seepage_force": Key("bool", default=True),
+    "self_weight": Key("bool", default=False, help="body force rho_sat g (needs physics.gravity)"),
+    "equilibrate": Key("bool", default=False,
+                       help="a nil step at t = 0 that brings the initial stress into equilibrium"),
     "initial_stress": {
-        "sigma3_kPa": Key("number", low=0.0, low_open=True, help="lateral (and cell) pressure"),
-        "q_kPa": Key("number", default=0.0, low=0.0, help="extra vertical stress (deviator)"),
+        "kind": Key("string", default="uniform", choices=("uniform", "geostatic"),
+                    help="geostatic: K0 sigma'_v from [stress] (K0, surface_m, surcharge_kPa, p_min_kPa)"),
+        "sigma3_kPa": Key("number", default=None, low=0.0, low_open=True, help="uniform: lateral (and cell) pressure"),
+        "q_kPa": Key("number", default=0.0, low=0.0, help="uniform: extra vertical stress (deviator)"),
     },
     "boundary": Key("table", default={}),
 }
@@ -258,6 +263,12 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
 
     if physics["mechanics"]:
         scene["mechanics"] = validate(scene["mechanics"], MECHANICS_SCHEMA, "mechanics")
+        initial = scene["mechanics"]["initial_stress"]
+        if initial["kind"] == "uniform" and initial["sigma3_kPa"] is None:
+            raise SuffemInputError("mechanics.initial_stress.sigma3_kPa: required for kind 'uniform' "
+                                   "(or kind = \"geostatic\", from [stress])")
+        if scene["mechanics"]["self_weight"] and not physics["gravity"]:
+            raise SuffemInputError("mechanics.self_weight: needs physics.gravity = true")
         scene["mechanics"]["boundary"] = {
             name: validate(entry, {"group": Key("string", default=name), **MECHANICS_BC_SCHEMA},
                            f"mechanics.boundary.{name}")

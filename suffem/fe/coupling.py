@@ -95,7 +95,10 @@ class MechanicsSetup:
 
     bcs: list
     initial_stress: object  # (6,) Mandel vector [Pa], tension positive, or a callable of points
+    # (e.g. suffem.fe.stress.GeostaticStress)
     seepage_force: bool = True  # include the pore-pressure gradient in the equilibrium
+    self_weight: bool = False  # body force rho_sat g, rho_sat = (1 - phi) rho_s + phi rho_bar(c)
+    equilibrate: bool = False  # a nil step at t = 0: the initial stress brought into equilibrium
     degree: int = 2
     quadrature_degree: int = 2
     solver: str = "auto"  # "lu" (MUMPS) below AUTO_LU_CELLS cells, else "gmres" (AMG, kept preconditioner)
@@ -246,11 +249,18 @@ class SuffusionModel:
                 solver = "lu" if cells < AUTO_LU_CELLS else "gmres"
             par = (pset.require_mechanics() if len(self.zones) == 1
                    else [(material.pset.require_mechanics(), cells) for cells, material, _ in self.zones])
+            # the saturated weight follows the erosion: phi and c are the coupling's Functions
+            weight = (((1.0 - self.phi) * phys.rho_s + self.phi * self.flow.rho_bar) * self.flow.g_vec
+                      if mechanics.self_weight else None)
             self.mechanics = SkeletonMechanics(
                 domain, par, mechanics.bcs, e0, fc0, mechanics.initial_stress,
                 degree=mechanics.degree, quadrature_degree=mechanics.quadrature_degree,
                 pore_pressure=self.flow.p, seepage_force=mechanics.seepage_force, solver=solver,
-                **(mechanics.solver_options or {}))
+                body_force=weight, **(mechanics.solver_options or {}))
+            if mechanics.equilibrate:  # with the pore pressure of t = 0
+                self.flow.set_time(0.0)
+                self.flow.solve()
+                self.mechanics.equilibrate()
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
         # compiled once: the Darcy flux and its magnitude at the cell midpoints

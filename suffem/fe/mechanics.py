@@ -1006,6 +1006,31 @@ class SkeletonMechanics:
         self._u_committed = self.u.x.array.copy()
         self._trial = None
 
+    def equilibrate(self) -> NewtonReport:
+        """A nil step: bring the initial stress into equilibrium with the current loads, then
+        set the displacement back to zero and keep the equilibrated stress.
+
+        A K0 (geostatic) stress balances the self-weight only under a level ground of uniform
+        layers; under slopes, around openings and where p' is floored it does not, and the
+        first step would carry that misfit as a deformation that erosion did not cause. This is
+        the equilibrium step of the K0 procedure of geotechnical practice. The void ratio stays
+        the initial one: the correction is not a compaction. Raises SuffemInputError when no
+        equilibrium is found (the ground would fail under its own weight)."""
+        e_initial = self._state.e.copy()
+        report = self.solve()
+        if not report.converged:
+            raise SuffemInputError(f"mechanics: the initial stress cannot be brought into equilibrium with "
+                                   f"the loads ({report.reason}); the ground fails under its own weight, "
+                                   f"or the supports let it move freely")
+        self.commit()
+        self._state = self._state._replace(e=e_initial)
+        self._e_reference = e_initial.copy()
+        self._eps_committed = np.zeros_like(self._eps_committed)
+        self.u.x.array[:] = 0.0
+        self._u_committed = self.u.x.array.copy()
+        self._corrections, self._previous_corrections = [], []
+        return report
+
     def restore(self) -> None:
         """Reject the last solve: back to the committed displacement and stress."""
         self._trial = None

@@ -113,11 +113,13 @@ def _initial_fields(scene, model_points, zone_of_cell, zone_names):
     return (e0, fc0) if touched else (None, None)
 
 
-def _stress(scene, domain, pset):
+def _stress(scene, domain, pset, kind=None):
+    """The [stress] state (kind: the [stress] table's, or the one given)."""
     cfg = scene["stress"]
-    if cfg["kind"] == "uniform":
+    kind = kind or cfg["kind"]
+    if kind == "uniform":
         return UniformStress(1e3 * cfg["p_kPa"], 1e3 * cfg["q_kPa"])
-    if cfg["kind"] == "triaxial":
+    if kind == "triaxial":
         return UniformStress.triaxial(1e3 * cfg["sigma3_kPa"], 1e3 * cfg["q_kPa"])
     phys = pset.physical
     surface = cfg["surface_m"]
@@ -164,7 +166,7 @@ def build_model(scene: dict, domain) -> SuffusionModel:
     pset = (single or next(iter(materials.values()))).pset
     mechanics = None
     if physics["mechanics"]:
-        mechanics = _mechanics_setup(scene)
+        mechanics = _mechanics_setup(scene, domain, pset)
     # per-cell initial fields need the cell points and zones: a throw-away DG0 space gives both
     from . import compat
 
@@ -178,7 +180,7 @@ def build_model(scene: dict, domain) -> SuffusionModel:
                           materials=materials)
 
 
-def _mechanics_setup(scene) -> MechanicsSetup:
+def _mechanics_setup(scene, domain, pset) -> MechanicsSetup:
     from .mechanics import MechanicsBC
 
     cfg = scene["mechanics"]
@@ -192,9 +194,13 @@ def _mechanics_setup(scene) -> MechanicsSetup:
         axis = None if bc["axis"] is None else int(bc["axis"])
         point = None if bc["point"] is None else tuple(bc["point"])
         bcs.append(MechanicsBC(bc["group"], bc["kind"], value, axis=axis, point=point))
-    sigma3, q = 1e3 * cfg["initial_stress"]["sigma3_kPa"], 1e3 * cfg["initial_stress"]["q_kPa"]
-    initial = np.array([-sigma3, -sigma3, -(sigma3 + q), 0.0, 0.0, 0.0])
-    return MechanicsSetup(bcs, initial, seepage_force=cfg["seepage_force"], solver=scene["solver"]["mechanics_solver"])
+    if cfg["initial_stress"]["kind"] == "geostatic":
+        initial = _stress(scene, domain, pset, kind="geostatic")
+    else:
+        sigma3, q = 1e3 * cfg["initial_stress"]["sigma3_kPa"], 1e3 * cfg["initial_stress"]["q_kPa"]
+        initial = np.array([-sigma3, -sigma3, -(sigma3 + q), 0.0, 0.0, 0.0])
+    return MechanicsSetup(bcs, initial, seepage_force=cfg["seepage_force"], self_weight=cfg["self_weight"],
+                          equilibrate=cfg["equilibrate"], solver=scene["solver"]["mechanics_solver"])
 
 
 def describe_model(model) -> dict:

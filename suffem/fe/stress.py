@@ -46,17 +46,31 @@ class GeostaticStress:
     surcharge: float = 0.0  # [Pa]
     p_min: float = 1e3  # [Pa], floor near the surface
 
-    def evaluate(self, cell_points: np.ndarray):
+    def vertical_stress(self, points: np.ndarray) -> np.ndarray:
+        """sigma'_v [Pa] at points (N, gdim), the last axis vertical (not floored)."""
         for name in ("K0", "p_min"):
             if not getattr(self, name) > 0:
                 raise SuffemInputError(f"stress.{name}: must be > 0 (got {getattr(self, name)!r})")
         for name in ("buoyant_unit_weight", "surcharge"):
             if not getattr(self, name) >= 0:
                 raise SuffemInputError(f"stress.{name}: must be >= 0 (got {getattr(self, name)!r})")
-        z = cell_points[:, -1]  # points are (N, gdim): the last axis is vertical
-        sigma_v = self.surcharge + self.buoyant_unit_weight * np.maximum(self.z_surface - z, 0.0)
-        p = np.maximum((1.0 + 2.0 * self.K0) / 3.0 * sigma_v, self.p_min)
-        return p, np.abs(1.0 - self.K0) * sigma_v
+        return self.surcharge + self.buoyant_unit_weight * np.maximum(self.z_surface - points[:, -1], 0.0)
+
+    def evaluate(self, cell_points: np.ndarray):
+        """(p', q) [Pa] per point, p' floored at p_min."""
+        sigma_v = self.vertical_stress(cell_points)
+        return np.maximum((1.0 + 2.0 * self.K0) / 3.0 * sigma_v, self.p_min), np.abs(1.0 - self.K0) * sigma_v
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """The tension-positive Mandel effective stress (N, 6) [Pa] at points (N, gdim): the
+        initial stress of the skeleton mechanics (2D is plane strain: the out-of-plane stress
+        is horizontal, K0 sigma'_v). sigma'_v is floored so that p' >= p_min: a cohesionless
+        skeleton has no stiffness at p' = 0."""
+        sigma_v = np.maximum(self.vertical_stress(points), 3.0 * self.p_min / (1.0 + 2.0 * self.K0))
+        sigma = np.zeros((points.shape[0], 6))
+        sigma[:, :3] = -self.K0 * sigma_v[:, None]
+        sigma[:, points.shape[1] - 1] = -sigma_v
+        return sigma
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ def test_every_shipped_scene_passes_check(path, capsys):
     ({"flow": {"boundary": {"toe_drain": {"kind": "drain", "value": 0.0}}}},
      r"flow.boundary.toe_drain.kind: must be one of 'head', 'pressure', 'reservoir', 'seepage', 'flux'"),
     ({"materials": {"core": {"parameter_set": "no-such-soil"}}}, r"materials.core: "),
-    ({"physics": {"mechanics": True}}, r"mechanics.initial_stress.sigma3_kPa: required key is missing"),
+    ({"physics": {"mechanics": True}}, r"mechanics.initial_stress.sigma3_kPa: required for kind .uniform."),
     ({"mesh": {"generator": "dam", "parameters": {"heigth": 10.0}}}, r"mesh \(dam\): mesh.heigth: not a parameter"),
     ({"mesh": {"generator": "levee"}}, r"mesh \(levee\): .*allowed: cylinder, dam, tunnel"),
     ({"initial": {"crest": {"e0": 0.5}}}, r"initial.crest: not a zone of \[materials\]; allowed: core, foundation"),
