@@ -6,8 +6,11 @@
 - tunnel_drained, tunnel_leaking: a tunnel 15 m deep below the water table, behind a drained
   and a leaking lining: inflow and fines loss against time, erosion around the opening.
 - triaxial_cylinder: the Sec. 4 triaxial suffusion test with the coupled mechanics.
+- loaded_ground: upward (artesian) seepage under a 200 kPa load through a blanket over an
+  erodible layer, with the mechanics (self-weight, geostatic stress, nil step): heave as the
+  effective stress falls, fines lost from the lower layer only.
 
-    python demos/field_scenes.py                       # all four, default resolution
+    python demos/field_scenes.py                       # all five, default resolution
     python demos/field_scenes.py tunnel_leaking        # some of them
     python demos/field_scenes.py --coarse              # coarse meshes: seconds each
     mpirun -n 2 python demos/field_scenes.py dam_core  # the same in parallel
@@ -27,13 +30,14 @@ from suffem.fe.scene_model import run_scene
 from suffem.scene import validate_scene
 
 SCENES = Path(__file__).parents[1] / "scenes"
-NAMES = ("dam_core", "tunnel_drained", "tunnel_leaking", "triaxial_cylinder")
+NAMES = ("dam_core", "tunnel_drained", "tunnel_leaking", "triaxial_cylinder", "loaded_ground")
 # coarse meshes (and a short time for the 3D cylinder) for a quick look and the tests
 COARSE = {
     "dam_core": {"mesh": {"size": 2.0, "size_core": 0.8, "refine_distance": 2.0}},
     "tunnel_drained": {"mesh": {"size": 6.0, "size_near": 0.8, "refine_distance": 8.0}},
     "tunnel_leaking": {"mesh": {"size": 6.0, "size_near": 0.8, "refine_distance": 8.0}},
     "triaxial_cylinder": {"mesh": {"size": 0.05}, "time": {"end": 20.0}},
+    "loaded_ground": {"mesh": {"size": 0.5}},
 }
 
 

@@ -359,7 +359,20 @@ class SuffusionModel:
             row[f"discharge_{name}"] = value
         for name, value in self.outflow_by_group.items():
             row[f"fines_out_{name}"] = value
+        if self.mechanics is not None:
+            row["settlement_m"], row["heave_m"] = self.vertical_movement()
         return row
+
+    def vertical_movement(self) -> tuple[float, float]:
+        """(largest downward, largest upward) displacement of the skeleton [m], each >= 0."""
+        if self.mechanics is None:
+            return 0.0, 0.0
+        gdim = self.domain.gdim
+        vertical = self.mechanics.u.x.array.reshape(-1, gdim)[:, gdim - 1]
+        local = np.array([-vertical.min(initial=0.0), vertical.max(initial=0.0)])
+        both = np.empty_like(local)
+        self.domain.comm.Allreduce(local, both, op=MPI.MAX)
+        return float(both[0]), float(both[1])
 
     # ------------------------------------------------------------ one step
     def _erode(self, dt: float):

@@ -293,6 +293,7 @@ def run_scene(scene: dict, comm=MPI.COMM_WORLD, out=None, stream=print, progress
         "fines_balance_error": integrals["fines_balance_error"],
         "discharge_m3_s": dict(model.discharge or {}),
         "water_balance_error": _water_balance(model),
+        "settlement_and_heave_m": model.vertical_movement() if model.mechanics is not None else None,
     }
     files = [csv.path]
     if xdmf is not None:
@@ -352,7 +353,8 @@ def history_figure(rows, path, title):
 
     t = np.array([r["t_s"] for r in rows])
     scale, unit = (86400.0, "d") if t[-1] > 5 * 86400 else (3600.0, "h") if t[-1] > 5 * 3600 else (60.0, "min")
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    mechanics = "settlement_m" in rows[0]
+    fig, axes = plt.subplots(1, 4 if mechanics else 3, figsize=(17 if mechanics else 13, 3.8))
     axes[0].plot(t / scale, [100 * r["eroded_fraction"] for r in rows])
     axes[0].set_ylabel("eroded fines [% of initial]")
     for name in [k for k in rows[0] if k.startswith("discharge_")]:
@@ -369,6 +371,11 @@ def history_figure(rows, path, title):
     axes[2].plot(t / scale, [r["fines_suspension"] for r in rows], label="in suspension")
     axes[2].set_ylabel("fines volume [m3 (per m)]")
     axes[2].legend(fontsize=7)
+    if mechanics:
+        axes[3].plot(t / scale, [1e3 * r["settlement_m"] for r in rows], label="settlement (largest)")
+        axes[3].plot(t / scale, [1e3 * r["heave_m"] for r in rows], label="heave (largest)")
+        axes[3].set_ylabel("vertical movement [mm]")
+        axes[3].legend(fontsize=7)
     for ax in axes:
         ax.set_xlabel(f"time [{unit}]")
         ax.grid(alpha=0.3)

@@ -256,3 +256,26 @@ def test_run_scene_prints_progress_and_writes_the_same_summary_in_parallel(tmp_p
     assert summaries[1]["eroded_fraction"] == pytest.approx(summaries[0]["eroded_fraction"], rel=1e-9)
     assert summaries[1]["discharge_m3_s"]["lining"] == pytest.approx(summaries[0]["discharge_m3_s"]["lining"],
                                                                       rel=1e-9)
+
+
+def test_loaded_ground_heaves_as_the_artesian_head_rises_and_only_the_lower_layer_erodes():
+    """The mechanics scene on a coarse mesh, to 8 h: the nil step leaves u = 0 at t = 0; the
+    rising head lifts the ground (effective stress falls; measured 0.92 mm) while the erodible
+    layer loses fines and the blanket keeps its own."""
+    raw = shipped("loaded_ground", mesh={"generator": "ground",
+                                         "parameters": {"width": 4.0, "depth": 5.0, "layer_depths": [1.0],
+                                                        "size": 0.5}},
+                  time={"unit": "h", "end": 8.0, "dt_initial": 0.01, "dt_max": 0.5})
+    _, model = built(raw)
+    assert model.vertical_movement() == (0.0, 0.0)
+    model.run(8 * 3600.0)
+    settlement, heave = model.vertical_movement()
+    assert 5e-4 < heave < 2e-3 and settlement < 1e-6
+    blanket, soil = (model.zones[k][0] for k in (0, 1))
+    assert np.all(model.m_e.x.array[blanket] == 0.0)
+    comm = model.domain.comm
+    eroded = comm.allreduce(float(model.m_e.x.array[soil[soil < model.n_owned]].min(initial=1.0)), op=MPI.MIN)
+    assert eroded > 1e-3
+    assert abs(model.fines_balance_error()) < 1e-12
+    # the water rises through the ground: in at the base, out at the surface
+    assert model.discharge["bottom"] < 0.0 < model.discharge["ground_surface"]
