@@ -99,6 +99,7 @@ class MechanicsSetup:
     seepage_force: bool = True  # include the pore-pressure gradient in the equilibrium
     self_weight: bool = False  # body force rho_sat g, rho_sat = (1 - phi) rho_s + phi rho_bar(c)
     equilibrate: bool = False  # a nil step at t = 0: the initial stress brought into equilibrium
+    equilibrate_increments: int = 4  # ... its misfit released in this many shares (halved on failure)
     degree: int = 2
     quadrature_degree: int = 2
     solver: str = "auto"  # "lu" (MUMPS) below AUTO_LU_CELLS cells, else "gmres" (AMG, kept preconditioner)
@@ -260,7 +261,7 @@ class SuffusionModel:
             if mechanics.equilibrate:  # with the pore pressure of t = 0
                 self.flow.set_time(0.0)
                 self.flow.solve()
-                self.mechanics.equilibrate()
+                self.mechanics.equilibrate(mechanics.equilibrate_increments)
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
         # compiled once: the Darcy flux and its magnitude at the cell midpoints

@@ -416,6 +416,7 @@ class SkeletonMechanics:
         self._pc_fresh, self._pc_excess = (0.0, 0), 0.0  # (seconds, iterations) of that solve; lag cost
         self._pc_stale = True  # build a new hierarchy at the next linear solve
         self._corrections, self._previous_corrections = [], []  # Newton corrections: Krylov guesses
+        self._misfit, self._misfit_share = None, 0.0  # equilibrate(): the initial out-of-balance force
         self._Jg = None
         self.ksp = self._make_solver(solver, amg, petsc_options)
         self.set_time(0.0)
@@ -990,6 +991,8 @@ class SkeletonMechanics:
         else:
             self._b.waxpy(-1.0, self._b_ext, self._b_int)
             scale = max(self._b_int.norm(), self._b_ext.norm())
+        if self._misfit_share:  # the part of the initial misfit not yet taken (equilibrate)
+            self._b.axpy(-self._misfit_share, self._misfit)
         free = self._b.array_r[self._free]
         r = math.sqrt(self.comm.allreduce(float(free @ free), op=MPI.SUM))
         return r, scale
@@ -1006,30 +1009,57 @@ class SkeletonMechanics:
         self._u_committed = self.u.x.array.copy()
         self._trial = None
 
-    def equilibrate(self) -> NewtonReport:
+    def equilibrate(self, increments: int = 1, min_share: float = 1.0 / 256) -> list:
         """A nil step: bring the initial stress into equilibrium with the current loads, then
         set the displacement back to zero and keep the equilibrated stress.
 
         A K0 (geostatic) stress balances the self-weight only under a level ground of uniform
         layers; under slopes, around openings and where p' is floored it does not, and the
         first step would carry that misfit as a deformation that erosion did not cause. This is
-        the equilibrium step of the K0 procedure of geotechnical practice. The void ratio stays
-        the initial one: the correction is not a compaction. Raises SuffemInputError when no
-        equilibrium is found (the ground would fail under its own weight)."""
+        the equilibrium step of the K0 procedure of geotechnical practice. The misfit
+        R0 = F_int(sigma0) - F_ext is taken in ``increments`` equal shares (F - (1 - s) R0 = 0
+        for s up to 1), a share that fails halved down to ``min_share``: a far-from-balanced
+        state (a slope) is then released gradually, as in gravity loading. The void ratio stays
+        the initial one: the correction is not a compaction. Returns the NewtonReports; raises
+        SuffemInputError when no equilibrium is found (the ground would fail under its own
+        weight, or the supports let it move)."""
         e_initial = self._state.e.copy()
-        report = self.solve()
-        if not report.converged:
-            raise SuffemInputError(f"mechanics: the initial stress cannot be brought into equilibrium with "
-                                   f"the loads ({report.reason}); the ground fails under its own weight, "
-                                   f"or the supports let it move freely")
-        self.commit()
+        self._assemble_residual()
+        self._misfit = self._b.copy()
+        taken, share, reports = 0.0, 1.0 / max(int(increments), 1), []
+        while taken < 1.0 - 1e-12:
+            share = min(share, 1.0 - taken)
+            self._misfit_share = 1.0 - taken - share
+            report = self.solve()
+            reports.append(report)
+            if report.converged:
+                self.commit()
+                taken += share
+                continue
+            self.restore()
+            share *= 0.5
+            if share < min_share:
+                self._misfit_share = 0.0
+                raise SuffemInputError(
+                    f"mechanics: the initial stress cannot be brought into equilibrium with the loads "
+                    f"({report.reason}{self._failed_points_text()}, {100 * taken:.1f} % of the misfit "
+                    f"released); the ground fails under its own weight, or the supports let it move freely")
+        self._misfit_share = 0.0
         self._state = self._state._replace(e=e_initial)
         self._e_reference = e_initial.copy()
         self._eps_committed = np.zeros_like(self._eps_committed)
         self.u.x.array[:] = 0.0
         self._u_committed = self.u.x.array.copy()
         self._corrections, self._previous_corrections = [], []
-        return report
+        return reports
+
+    def _failed_points_text(self) -> str:
+        """' (e.g. at (x, y) m)': a point whose last return mapping failed, for messages."""
+        info = self.last_info
+        owned = np.nonzero(info.failed[: self.n_owned_points])[0] if info is not None else np.zeros(0, int)
+        local = self.point_coordinates()[owned[:1]].tolist() if owned.size else []
+        found = [x for xs in self.comm.allgather(local) for x in xs]
+        return f" e.g. at ({', '.join(f'{v:.3g}' for v in found[0])}) m" if found else ""
 
     def restore(self) -> None:
         """Reject the last solve: back to the committed displacement and stress."""
