@@ -451,19 +451,55 @@ def tunnel_layout(width: float, depth: float, radius: float, centre_depth: float
              centre_depth)
     _require(2 * radius < width, "radius", f"< width/2 = {width / 2:g} m (the tunnel must fit in the model)",
              radius)
+    bands = _layer_bands(layer_depths, depth)
+    for d in layer_depths:
+        # an interface tangent to the opening would leave a zero-thickness sliver
+        _require(abs(abs(d - centre_depth) - radius) > 0.01 * radius, "layer_depths",
+                 "interfaces not tangent to the tunnel (|depth - centre_depth| != radius)", layer_depths)
+    return {"bands": bands, "scale": max(width, depth), "params": params}
+
+
+def _layer_bands(layer_depths: tuple, depth: float) -> list:
+    """[(cell-group name, top depth, bottom depth)] of horizontal layers below y = 0, checked."""
     previous = 0.0
     for d in layer_depths:
         _require(previous < d < depth, "layer_depths",
                  f"increasing depths of layer interfaces strictly between 0 and depth = {depth:g} m",
                  layer_depths)
-        # an interface tangent to the opening would leave a zero-thickness sliver
-        _require(abs(abs(d - centre_depth) - radius) > 0.01 * radius, "layer_depths",
-                 "interfaces not tangent to the tunnel (|depth - centre_depth| != radius)", layer_depths)
         previous = d
-    tops = (0.0,) + layer_depths
-    bottoms = layer_depths + (depth,)
+    tops, bottoms = (0.0,) + tuple(layer_depths), tuple(layer_depths) + (depth,)
     names = ["ground"] if not layer_depths else [f"layer_{k}" for k in range(1, len(tops) + 1)]
-    return {"bands": list(zip(names, tops, bottoms)), "scale": max(width, depth), "params": params}
+    return list(zip(names, tops, bottoms))
+
+
+def _build_layers(gmsh, width: float, bands: list, tol: float, hole=None):
+    """The layers as conforming surfaces, less a disk ``hole`` (x, y, radius) if given:
+    (pieces, {band name: [surface tags]})."""
+    occ = gmsh.model.occ
+    pieces = [(2, occ.addRectangle(-width / 2, -bottom, 0.0, width, bottom - top)) for _, top, bottom in bands]
+    if hole is not None:
+        disk = occ.addDisk(hole[0], hole[1], 0.0, hole[2], hole[2])
+        # the cut of several objects keeps their shared interfaces shared (a conforming set)
+        pieces, _ = occ.cut(pieces, [(2, disk)], removeObject=True, removeTool=True)
+    if len(pieces) > 1:
+        pieces, _ = occ.fragment(pieces[:1], pieces[1:])
+    occ.synchronize()
+    cells = {name: [] for name, _, _ in bands}
+    for dim, tag in pieces:
+        y = occ.getCenterOfMass(dim, tag)[1]
+        cells[next(n for n, top, bottom in bands if -bottom - tol <= y <= -top + tol)].append(tag)
+    return pieces, cells
+
+
+def _ground_boundary(x: float, y: float, width: float, depth: float, tol: float):
+    """'ground_surface' (y = 0), 'bottom' (y = -depth), 'sides' (x = +-width/2) or None."""
+    if abs(y) < tol:
+        return "ground_surface"
+    if abs(y + depth) < tol:
+        return "bottom"
+    if abs(abs(x) - width / 2) < tol:
+        return "sides"
+    return None
 
 
 def build_tunnel(gmsh, width: float = 60.0, depth: float = 40.0, radius: float = 3.0,
@@ -487,32 +523,14 @@ def build_tunnel(gmsh, width: float = 60.0, depth: float = 40.0, radius: float =
     ``refine_distance`` from it (gmsh Distance + Threshold fields).
     """
     layout = tunnel_layout(width, depth, radius, centre_depth, layer_depths, size, size_near, refine_distance)
-    occ = gmsh.model.occ
-    bands = layout["bands"]
-    rects = [occ.addRectangle(-width / 2, -bottom, 0.0, width, bottom - top) for _, top, bottom in bands]
-    disk = occ.addDisk(0.0, -centre_depth, 0.0, radius, radius)
-    # the cut of several objects keeps their shared interfaces shared (a conforming set)
-    pieces, _ = occ.cut([(2, r) for r in rects], [(2, disk)], removeObject=True, removeTool=True)
-    if len(pieces) > 1:
-        pieces, _ = occ.fragment(pieces[:1], pieces[1:])
-    occ.synchronize()
     tol = 1e-7 * layout["scale"]
-    cells = {name: [] for name, _, _ in bands}
-    for dim, tag in pieces:
-        y = occ.getCenterOfMass(dim, tag)[1]
-        name = next(n for n, top, bottom in bands if -bottom - tol <= y <= -top + tol)
-        cells[name].append(tag)
+    pieces, cells = _build_layers(gmsh, width, layout["bands"], tol, hole=(0.0, -centre_depth, radius))
 
     def classify(x, y, z):
-        if abs(y) < tol:
-            return "ground_surface"
-        if abs(y + depth) < tol:
-            return "bottom"
-        if abs(abs(x) - width / 2) < tol:
-            return "sides"
-        if math.hypot(x, y + centre_depth) < radius * (1 + 1e-9):  # an arc's centre of mass lies inside
+        name = _ground_boundary(x, y, width, depth, tol)
+        if name is None and math.hypot(x, y + centre_depth) < radius * (1 + 1e-9):  # an arc's centre of mass lies inside
             return "lining"
-        return None
+        return name
 
     facets = _classify_boundary(gmsh, pieces, classify)
     sampling = int(min(2000, max(50, 8 * math.pi * radius / size_near)))
@@ -532,14 +550,7 @@ def ground_layout(width: float, depth: float, layer_depths: tuple, size: float) 
     layer_depths = tuple(layer_depths)
     _finite_numbers(dict(width=width, depth=depth, layer_depths=layer_depths, size=size))
     _positive(width=width, depth=depth, size=size)
-    previous = 0.0
-    for d in layer_depths:
-        _require(previous < d < depth, "layer_depths",
-                 f"increasing depths of layer interfaces strictly between 0 and depth = {depth:g} m", layer_depths)
-        previous = d
-    tops, bottoms = (0.0,) + layer_depths, layer_depths + (depth,)
-    names = ["ground"] if not layer_depths else [f"layer_{k}" for k in range(1, len(tops) + 1)]
-    return {"bands": list(zip(names, tops, bottoms)), "scale": max(width, depth)}
+    return {"bands": _layer_bands(layer_depths, depth), "scale": max(width, depth)}
 
 
 def build_ground(gmsh, width: float = 20.0, depth: float = 10.0, layer_depths: tuple = (3.0,),
@@ -553,29 +564,9 @@ def build_ground(gmsh, width: float = 20.0, depth: float = 10.0, layer_depths: t
     seepage under a blanket, and for checking the mechanics' self-weight.
     """
     layout = ground_layout(width, depth, layer_depths, size)
-    occ = gmsh.model.occ
-    bands = layout["bands"]
-    rects = [occ.addRectangle(-width / 2, -bottom, 0.0, width, bottom - top) for _, top, bottom in bands]
-    pieces = [(2, r) for r in rects]
-    if len(pieces) > 1:
-        pieces, _ = occ.fragment(pieces[:1], pieces[1:])
-    occ.synchronize()
     tol = 1e-7 * layout["scale"]
-    cells = {name: [] for name, _, _ in bands}
-    for dim, tag in pieces:
-        y = occ.getCenterOfMass(dim, tag)[1]
-        cells[next(n for n, top, bottom in bands if -bottom - tol <= y <= -top + tol)].append(tag)
-
-    def classify(x, y, z):
-        if abs(y) < tol:
-            return "ground_surface"
-        if abs(y + depth) < tol:
-            return "bottom"
-        if abs(abs(x) - width / 2) < tol:
-            return "sides"
-        return None
-
-    facets = _classify_boundary(gmsh, pieces, classify)
+    pieces, cells = _build_layers(gmsh, width, layout["bands"], tol)
+    facets = _classify_boundary(gmsh, pieces, lambda x, y, z: _ground_boundary(x, y, width, depth, tol))
     gmsh.model.mesh.setSize(gmsh.model.getEntities(0), size)
     facet_names = _add_groups(gmsh, 1, facets, GROUND_FACETS)
     cell_names = _add_groups(gmsh, 2, cells, {name: k for k, name in enumerate(cells, start=1)})

@@ -202,6 +202,17 @@ def test_tunnel_layers_are_bands_of_the_right_area():
     assert all(np.all(xyz[c][:, :, 1].mean(axis=1) <= -5.0 + 1e-9) for n, c in cells.items() if n != "layer_1")
 
 
+def test_ground_layers_are_bands_of_the_right_area():
+    info, xyz, cells, facets = _mesh("ground", width=6.0, depth=4.0, layer_depths=(1.0, 2.5), size=0.5)
+    assert set(cells) == {"layer_1", "layer_2", "layer_3"}
+    for name, thickness in (("layer_1", 1.0), ("layer_2", 1.5), ("layer_3", 1.5)):
+        assert _areas(xyz, cells[name]).sum() == pytest.approx(6.0 * thickness, rel=1e-12)
+    assert set(facets) == {"ground_surface", "sides", "bottom"}
+    _assert_each_boundary_facet_in_one_group(cells, facets)
+    assert np.allclose(xyz[facets["ground_surface"]][:, :, 1], 0.0)
+    assert np.allclose(np.abs(xyz[facets["sides"]][:, :, 0]), 3.0)
+
+
 def _cap_polygon(xyz, facets, cells, zone):
     """Area of the opening inside ``zone``: the fan of its lining edges about the interface point
     straight above the centre plus the triangles closing it (the cap is polygonal below y = -11)."""
@@ -257,6 +268,8 @@ def test_cylinder_keeps_its_groups_and_vertical_mantle():
     ("tunnel", {"layer_depths": (50.0,)}, "mesh.layer_depths"),
     ("tunnel", {"layer_depths": (12.0,)}, "mesh.layer_depths"),  # tangent to the opening
     ("cylinder", {"size": 0.0}, "mesh.size"),
+    ("ground", {"layer_depths": (3.0, 2.0)}, "mesh.layer_depths"),
+    ("ground", {"depth": 0.0}, "mesh.depth"),
 ])
 def test_bad_input_is_refused_with_the_parameter_name_before_gmsh(name, params, field, monkeypatch):
     monkeypatch.setattr(geometry, "_gmsh_session", None)  # any gmsh call would fail differently
