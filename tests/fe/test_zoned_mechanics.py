@@ -16,7 +16,7 @@ from mpi4py import MPI
 from suffem.constitutive import bulk_modulus, shear_modulus
 from suffem.errors import SuffemInputError
 from suffem.fe.coupling import CouplingOptions, Material, MechanicsSetup, SuffusionModel
-from suffem.fe.domain import Domain, _tag_boundary
+from suffem.fe.domain import cube
 from suffem.fe.flow import FlowBC
 from suffem.fe.mechanics import MechanicsBC, SkeletonMechanics
 from suffem.parameters import load_parameter_set
@@ -29,20 +29,16 @@ UPPER = load_parameter_set("hk-cdg-lab", {"mechanics.G0": 40.0, "mechanics.K0": 
 
 
 def layered_box(n=2, comm=MPI.COMM_WORLD):
-    """The cube [0, H]^3: zone 'lower' below z = H/2, 'upper' above; faces x0 ... z1."""
-    mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, H)], [n, n, 2 * n],
-                                   dolfinx.mesh.CellType.tetrahedron)
-    groups = {}
-    for i, axis in enumerate("xyz"):
-        groups[axis + "0"] = (lambda i: lambda x: np.isclose(x[i], 0.0))(i)
-        groups[axis + "1"] = (lambda i: lambda x: np.isclose(x[i], H))(i)
-    facet_tags, facet_names = _tag_boundary(mesh, groups)
+    """The cube [0, H]^3 of suffem.fe.domain.cube (faces x0 ... z1): zone 'lower' below
+    z = H/2, 'upper' above (n even, so that the interface is a mesh plane)."""
+    base = cube(H, n, comm)
+    mesh = base.mesh
     tdim = mesh.topology.dim
     index_map = mesh.topology.index_map(tdim)
     cells = np.arange(index_map.size_local + index_map.num_ghosts, dtype=np.int32)
     midpoints = dolfinx.mesh.compute_midpoints(mesh, tdim, cells)
     cell_tags = dolfinx.mesh.meshtags(mesh, tdim, cells, np.where(midpoints[:, 2] < H / 2, 1, 2).astype(np.int32))
-    return Domain(mesh, facet_tags, facet_names, cell_tags, {"lower": 1, "upper": 2})
+    return dataclasses.replace(base, cell_tags=cell_tags, cell_names={"lower": 1, "upper": 2})
 
 
 def oedometer_bcs(top_pressure):
