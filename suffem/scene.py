@@ -68,6 +68,8 @@ SCHEMA = {
         "stagger": Key("string", default="iterated", choices=("iterated", "one-pass")),
         "stagger_tol": Key("number", default=1e-6, low=0.0, low_open=True),
         "transport_scheme": Key("string", default="upwind", choices=("upwind", "supg")),
+        "bound_tolerance": Key("number", default=1e-10, low=0.0, low_open=True, high=0.5,
+                               help="round-off allowed outside 0 <= c <= 1 (SUPG needs ~1e-2)"),
         "dispersion_m2_s": Key("number", default=0.0, low=0.0),
         "pressure_degree": Key("number", default=1, low=1, high=2),
         "max_erosion_increment": Key("number", default=0.02, low=0.0, low_open=True, high=1.0),

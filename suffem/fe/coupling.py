@@ -549,9 +549,12 @@ class SuffusionModel:
             rejections += 1
             dt *= 0.5
             if dt < opt.dt_min:
-                raise StepFailure(
-                    f"time step below dt_min = {opt.dt_min:g} s at t = {self.t:g} s "
-                    f"({'coupling did not converge' if not converged else 'a bound was crossed'})")
+                why = "coupling did not converge" if not converged else (
+                    f"a bound was crossed: 0 <= c <= 1, phi < 1, fc >= 0 within bound_tolerance = "
+                    f"{opt.bound_tolerance:g}" + ("; SUPG undershoots at a clean inflow, raise "
+                                                  "bound_tolerance (e.g. 1e-2) or use the upwind scheme"
+                                                  if opt.scheme == "supg" else ""))
+                raise StepFailure(f"time step below dt_min = {opt.dt_min:g} s at t = {self.t:g} s ({why})")
         # fines that left: the transport outflow, or everything eroded when fines leave at once
         if self.transport is not None:
             self.outflow_cumulative += dt * self.transport.outflow_rate()

@@ -159,7 +159,7 @@ def build_model(scene: dict, domain) -> SuffusionModel:
         dt_initial=t["dt_initial_s"], dt_min=t["dt_min_s"], dt_max=t["dt_max_s"],
         max_erosion_increment=solver["max_erosion_increment"], pressure_degree=int(solver["pressure_degree"]),
         stagger=solver["stagger"] == "iterated", stagger_tol=solver["stagger_tol"], unconfined=unconfined,
-        flow_solver=solver["flow_solver"])
+        flow_solver=solver["flow_solver"], bound_tolerance=solver["bound_tolerance"])
     bcs = [FlowBC(group, bc["kind"], _time_function(scene, bc), conductance=bc["conductance_1_s"] or 0.0)
            for group, bc in scene["flow"]["boundary"].items()]
     materials, single = _materials(scene, domain)

@@ -61,6 +61,7 @@ def test_every_shipped_scene_passes_check(path, capsys):
     ({"mesh": {"generator": "dam", "parameters": {"heigth": 10.0}}}, r"mesh \(dam\): mesh.heigth: not a parameter"),
     ({"mesh": {"generator": "levee"}}, r"mesh \(levee\): .*allowed: cylinder, dam, tunnel"),
     ({"initial": {"crest": {"e0": 0.5}}}, r"initial.crest: not a zone of \[materials\]; allowed: core, foundation"),
+    ({"solver": {"bound_tolerance": 0.0}}, r"solver.bound_tolerance: must be a number in \(0, 0.5\]"),
 ])
 def test_bad_scenes_are_refused_with_the_field_named(change, words):
     with pytest.raises(SuffemInputError, match=words):
