@@ -413,10 +413,16 @@ class SuffusionModel:
         opt = self.options
         self.mechanics.set_time(self.t + dt)
         previous = None
-        newton = 0
+        newton = iterations = linear = 0
+        timers = {}
         stagger_residual = math.inf
         for stagger in range(1, opt.max_stagger_iterations + 1):
-            converged, iterations, residual, linear, timers = self._attempt_flow(dt)
+            # the step's report counts the coupling passes, Krylov iterations and time of every
+            # stagger iteration, not of the last one only
+            converged, passes, residual, krylov, seconds = self._attempt_flow(dt)
+            iterations, linear = iterations + passes, linear + krylov
+            for name, value in seconds.items():
+                timers[name] = timers.get(name, 0.0) + value
             if not converged:
                 return converged, iterations, residual, linear, timers, stagger, stagger_residual, newton
             # e at the committed strain with this step's erosion, e = J_c/solids - 1: the return

@@ -98,3 +98,17 @@ def test_coarse_cylinder_demo_agrees_with_the_rev_to_2_percent(tmp_path):
     assert rows[-1, 0] == pytest.approx(MINUTES * 60.0)
     assert np.all(np.diff(rows[:, 1]) >= -1e-12)  # the eroded mass never falls
     assert not math.isnan(rows[-1, 2])
+
+
+def test_step_report_counts_every_stagger_iteration():
+    """The report sums the coupling passes and times of all stagger iterations (it once kept
+    the last one's only, so a 2-iteration step reported half its mechanics time)."""
+    schedule = staged_gradient_schedule(MINUTES * 60.0)
+    model, _ = eroded_cube(100e3, schedule)
+    model.step()
+    before = sum(model.mechanics.timings.values())
+    report = model.step()
+    solved = sum(model.mechanics.timings.values()) - before
+    assert report.stagger_iterations >= 2
+    assert report.iterations >= report.stagger_iterations  # at least one coupling pass per stagger
+    assert solved <= report.seconds["mechanics"] <= 1.2 * solved + 1e-3
