@@ -409,7 +409,9 @@ class SuffusionModel:
 
     def _attempt(self, dt: float):
         if self.mechanics is None:
-            return self._attempt_flow(dt) + (0, 0.0, 0)
+            result = self._attempt_flow(dt)
+            self._control_passes = result[1]
+            return result + (0, 0.0, 0)
         opt = self.options
         self.mechanics.set_time(self.t + dt)
         previous = None
@@ -421,6 +423,7 @@ class SuffusionModel:
             # stagger iteration, not of the last one only
             converged, passes, residual, krylov, seconds = self._attempt_flow(dt)
             iterations, linear = iterations + passes, linear + krylov
+            self._control_passes = passes  # the step control reads the last stagger's fixed point
             for name, value in seconds.items():
                 timers[name] = timers.get(name, 0.0) + value
             if not converged:
@@ -584,7 +587,7 @@ class SuffusionModel:
         increment = self.domain.comm.allreduce(
             float(np.max(self.m_e.x.array[: self.n_owned] - self.m_e_committed[: self.n_owned], initial=0.0)),
             op=MPI.MAX)
-        self.dt = self._next_dt(dt, increment, iterations, rejections)
+        self.dt = self._next_dt(dt, increment, self._control_passes, rejections)
         return StepReport(self.t, dt, iterations, residual, rejections, linear, timers,
                           stagger, stagger_residual, newton)
 
