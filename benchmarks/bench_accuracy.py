@@ -678,16 +678,24 @@ def print_tables(cases: dict) -> None:
         say(f"\n{case_name}: coarsest level of each knob whose error bound (error + the reference's own "
             f"error; every finer level's too) is within 1 %, 5 %, 10 %; the knob's error alone, "
             f"with the bound and the wall / CPU time of its run")
-        say("| quantity | knob | <= 1 % | <= 5 % | <= 10 % |\n|---|---|---|---|---|")
-        for q, by_knob in case["thresholds"].items():
-            for name, by_tol in by_knob.items():
-                cells = []
-                for tol in TOLERANCES:
-                    hit = by_tol[f"{tol:g}"]
-                    cells.append("not reached" if hit is None else
-                                 f"{hit['setting']}: {100 * hit['bound']:.2g} %, {hit['wall_s']:.2g} / {hit['cpu_s']:.2g} s")
-                say(f"| {case['quantities'][q]} | {case['knobs'][name]['label']} | " + " | ".join(cells) + " |")
+        for line in threshold_table(case, with_cpu=True):
+            say(line)
         extras(case_name, case)
+
+
+def threshold_table(case: dict, with_cpu: bool) -> list[str]:
+    """Markdown rows: per quantity and knob, the coarsest level within 1 %, 5 %, 10 %."""
+    lines = ["| quantity | knob | <= 1 % | <= 5 % | <= 10 % |", "|---|---|---|---|---|"]
+    for q, by_knob in case["thresholds"].items():
+        for name, by_tol in by_knob.items():
+            cells = []
+            for tol in TOLERANCES:
+                hit = by_tol[f"{tol:g}"]
+                cost = f"{hit['wall_s']:.2g} / {hit['cpu_s']:.2g} s" if hit and with_cpu else \
+                    f"{hit['wall_s']:.2g} s" if hit else ""
+                cells.append("not reached" if hit is None else f"{hit['setting']}: {100 * hit['bound']:.2g} %, {cost}")
+            lines.append(f"| {case['quantities'][q]} | {case['knobs'][name]['label']} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def markdown(cases: dict) -> str:
@@ -719,15 +727,7 @@ def markdown(cases: dict) -> str:
             f"own error ~{fmt(r.get('own_error'), '.1e')})"
             for name, knob in case["knobs"].items() if knob["reference_knob"] == f"{case_name}/{name}"
             for q, r in knob["reference"].items() if name in ("mesh", "dt")) + "\n")
-        lines.append("| quantity | knob | <= 1 % | <= 5 % | <= 10 % |\n|---|---|---|---|---|")
-        for q, by_knob in case["thresholds"].items():
-            for name, by_tol in by_knob.items():
-                cells = []
-                for tol in TOLERANCES:
-                    hit = by_tol[f"{tol:g}"]
-                    cells.append("not reached" if hit is None else
-                                 f"{hit['setting']}: {100 * hit['bound']:.2g} %, {hit['wall_s']:.2g} s")
-                lines.append(f"| {case['quantities'][q]} | {case['knobs'][name]['label']} | " + " | ".join(cells) + " |")
+        lines += threshold_table(case, with_cpu=False)
     return "\n".join(lines) + "\n"
 
 
