@@ -207,12 +207,12 @@ class DarcyFlow:
         self.source = source
         if source is not None:
             L += source * v * dx
-        self.flux_constants = {}  # inflow [m/s] of a flux group, pressure behind a leaking one [Pa]
+        self.boundary_constants = {}  # inflow [m/s] of a flux group, pressure behind a leaking one [Pa]
         leakage = 0  # the Robin terms C/(rho_f g) (p - p_in) v ds of the leaking groups
         for bc in bcs:
             if bc.kind in ("flux", "leakage"):
                 const = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
-                self.flux_constants[bc.boundary] = const
+                self.boundary_constants[bc.boundary] = const
                 ds_group = ds(domain.facet_id(bc.boundary))
             if bc.kind == "flux":
                 L += const * v * ds_group
@@ -381,7 +381,7 @@ class DarcyFlow:
                     self._set_active(k, np.union1d(self._flooded(dofs, level),
                                                    self._fixed_dofs[k]).astype(np.int32))
         self._seepage_start = False
-        for name, const in self.flux_constants.items():
+        for name, const in self.boundary_constants.items():
             const.value = next(bc.at(t) for bc in self.bcs if bc.boundary == name)
 
     def solve(self) -> int:
