@@ -111,4 +111,6 @@ def test_step_report_counts_every_stagger_iteration():
     solved = sum(model.mechanics.timings.values()) - before
     assert report.stagger_iterations >= 2
     assert report.iterations >= report.stagger_iterations  # at least one coupling pass per stagger
-    assert solved <= report.seconds["mechanics"] <= 1.2 * solved + 1e-3
+    # the bug reported about half of it; the report also times set_void_ratio_and_fines (a
+    # wide upper bound: wall times jitter on a loaded machine)
+    assert solved <= report.seconds["mechanics"] <= 2.0 * solved + 0.05
