@@ -92,6 +92,9 @@ RIGID_MODE_NAMES = {
     3: ("translation along x", "translation along y", "translation along z",
         "rotation about z", "rotation about y", "rotation about x"),
 }
+# a Newton solve whose residual fell by less than STALL_REDUCTION over STALL_WINDOW iterations,
+# after STALL_ITERATIONS, restarts its linear solver (fresh AMG hierarchy, no Krylov guesses)
+STALL_ITERATIONS, STALL_WINDOW, STALL_REDUCTION = 6, 3, 0.1
 MAX_BACKTRACKS = 4  # halvings of a Newton correction whose return mapping fails somewhere
 PLANE_TOLERANCE = 1e-8  # relative spread of a roller group along its axis (times the domain size)
 
@@ -808,6 +811,7 @@ class SkeletonMechanics:
         bcs_met = self._lift.norm() == 0.0
         residuals, ref, report = [], None, None
         iterations = backtracks = linear_iterations = 0
+        restarted = self.solver != "gmres"  # only an iterative solve can lag or guess
         state, tangent, info, n_failed = self._return_map(sec)
         while True:
             if n_failed:
@@ -834,6 +838,11 @@ class SkeletonMechanics:
                 report = NewtonReport(False, iterations, residuals,
                                       reason=f"no convergence in {self.max_iterations} iterations")
                 break
+            if (not restarted and iterations >= STALL_ITERATIONS
+                    and residuals[-1] > STALL_REDUCTION * residuals[-1 - STALL_WINDOW]):
+                # the inexact Newton stalls (seen once on 2 ranks with a lagged hierarchy and
+                # Krylov guesses from a previous solve): go on with a fresh hierarchy and no guesses
+                self._previous_corrections, self._pc_stale, restarted = [], True, True
 
             tic = time.perf_counter()
             self.A.zeroEntries()
