@@ -585,6 +585,7 @@ def plot_report(rows: list[dict], path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from suffem.plotting import save_figure
 
     cases = [c for c in CASES if any(r["case"] == c for r in rows)]
     fig, axes = plt.subplots(2, len(cases), figsize=(5.5 * len(cases), 7.5), squeeze=False)
@@ -620,10 +621,7 @@ def plot_report(rows: list[dict], path: Path) -> Path:
             ax.legend(fontsize=7)
     fig.suptitle(f"Strong scaling on a {os.cpu_count()}-core machine (bench_scaling.py)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # ---------------------------------------------------------------- main

@@ -97,7 +97,7 @@ def trend(values, losses, stands, sign):
 
 
 def figure(studies, path):
-    from suffem import plotting  # noqa: F401  (selects the Agg backend)
+    from suffem.plotting import save_figure  # (importing it selects the Agg backend)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), sharex=True)
@@ -118,11 +118,7 @@ def figure(studies, path):
     fig.suptitle(f"REV suffusion tests, sigma3 = {SIGMA3 / 1e3:g} kPa, q = {Q / 1e3:g} kPa "
                  f"(eta = 1.2), staged gradient of Fig. 9 ({SET})")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(out=None, dt=None):

@@ -184,7 +184,7 @@ def write(r, out):
 
 
 def figure(r, name, series, path):
-    from suffem import plotting  # noqa: F401  (selects the Agg backend)
+    from suffem.plotting import save_figure  # (importing it selects the Agg backend)
     import matplotlib.pyplot as plt
 
     cols = [k for k, lab in enumerate(r["labels"]) if lab.startswith(name + ":")]
@@ -207,10 +207,7 @@ def figure(r, name, series, path):
     fig.suptitle(f"Drained triaxial before (solid) and after (dashed) erosion, sigma3 = "
                  f"{SIGMA3 / 1e3:g} kPa, {fixed} (as Fig. {name[3:]})")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _print(r):

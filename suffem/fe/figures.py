@@ -1,8 +1,6 @@
 """PNG pictures of cell fields on 2D meshes (matplotlib; gathered to rank 0)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from . import compat
@@ -32,6 +30,7 @@ def plot_cell_fields(functions: dict, path, title: str = "", cmap: str = "viridi
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from ..plotting import save_figure
     from matplotlib.collections import PolyCollection
 
     fig, axes = plt.subplots(len(gathered), 1, figsize=(9, 2.7 * len(gathered)), squeeze=False)
@@ -51,8 +50,4 @@ def plot_cell_fields(functions: dict, path, title: str = "", cmap: str = "viridi
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

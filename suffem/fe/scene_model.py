@@ -350,6 +350,7 @@ def history_figure(rows, path, title):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from ..plotting import save_figure
 
     t = np.array([r["t_s"] for r in rows])
     scale, unit = (86400.0, "d") if t[-1] > 5 * 86400 else (3600.0, "h") if t[-1] > 5 * 3600 else (60.0, "min")
@@ -381,8 +382,4 @@ def history_figure(rows, path, title):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
