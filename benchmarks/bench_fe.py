@@ -29,13 +29,11 @@ runs end up in one file. Timings on several ranks are the maximum over the ranks
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import os
 import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -51,6 +49,7 @@ from suffem.fe.domain import rectangle
 from suffem.fe.flow import DarcyFlow, FlowBC, FluidProperties
 from suffem.fe.stress import UniformStress
 from suffem.parameters import load_parameter_set
+from results_json import read_results, write_results  # noqa: E402  (beside this file)
 
 logging.getLogger("root").setLevel(logging.WARNING)  # the JIT's INFO lines
 
@@ -396,12 +395,7 @@ def print_table(size, cells, poisson, results, rounds):
 def write_json(path: Path, size, cells, args, poisson, results):
     if COMM.rank != 0:
         return
-    data = {}
-    if path.exists():
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            print(f"{path}: not JSON, starting it anew", file=sys.stderr)
+    data = read_results(path)
     data["problem"] = (f"2D rectangle {WIDTH} x {HEIGHT} m, {args.nx} x {args.ny} x 2 = {cells} triangles, "
                        f"hk-cdg-lab, head drop {args.head_drop} m/m left to right, heterogeneous e0, "
                        f"transport '{args.scheme}', dt {args.dt} s fixed, {args.steps} steps after a warm-up step")
@@ -415,9 +409,7 @@ def write_json(path: Path, size, cells, args, poisson, results):
     variants = entry.setdefault("variants", {})
     for label, r in results.items():
         variants[f"{label} [{args.scheme}]" if args.scheme != "upwind" else label] = r
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    print(f"wrote {path}", flush=True)
+    write_results(path, data)
 
 
 def _short(x: float) -> str:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import logging
 import os
 import platform
@@ -47,6 +46,7 @@ import demos.fe_triaxial_cylinder as demo  # noqa: E402
 from suffem.fe import compat  # noqa: E402
 from suffem.fe.coupling import MechanicsSetup  # noqa: E402
 from suffem.schedules import staged_gradient_schedule  # noqa: E402
+from results_json import read_results, write_results  # noqa: E402  (beside this file)
 
 COMM = MPI.COMM_WORLD
 OUT = Path(__file__).parent / "results" / "mechanics.json"
@@ -182,19 +182,12 @@ def print_table(label, cells, dofs, result):
 def write_json(path: Path, label, result):
     if COMM.rank != 0:
         return
-    data = {}
-    if path.exists():
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            print(f"{path}: not JSON, starting it anew", file=sys.stderr)
+    data = read_results(path)
     data["problem"] = ("3D triaxial cylinder of demos/fe_triaxial_cylinder.py (sample_model): 100 x 100 mm, "
                        "hk-cdg-lab, sigma3 50 kPa, q as the initial stress, staged seepage, vector P2 "
                        "displacement, quadrature degree 2, coupled flow-erosion-transport + mechanics, staggered")
     data.setdefault("ranks", {}).setdefault(str(COMM.size), {})[label] = result
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    print(f"wrote {path}", flush=True)
+    write_results(path, data)
 
 
 def main(argv=None):

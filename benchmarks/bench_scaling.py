@@ -56,6 +56,8 @@ import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
+from results_json import read_results, write_results  # beside this file
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT_JSON = ROOT / "benchmarks" / "results" / "scaling.json"
 OUT_PNG = ROOT / "benchmarks" / "results" / "scaling.png"
@@ -451,15 +453,13 @@ CASE_PROBLEMS = {
 
 
 def merge_json(path: Path, case: str, result: dict) -> None:
-    data = json.loads(path.read_text()) if path.exists() else {}
+    data = read_results(path)
     data["about"] = ("benchmarks/bench_scaling.py: strong scaling; per case, per number of ranks; "
                      "times in s (wall: max over ranks), memory in MiB (RSS) and KiB per dof")
     entry = data.setdefault(case, {})
     entry["problem"] = CASE_PROBLEMS[case]
     entry.setdefault("ranks", {})[str(result["ranks"])] = result
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    print(f"wrote {path}", flush=True)
+    write_results(path, data)
 
 
 # ---------------------------------------------------------------- report
