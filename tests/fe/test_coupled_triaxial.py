@@ -31,16 +31,17 @@ MINUTES = 300.0
 DEMO = Path(__file__).parents[2] / "demos" / "fe_triaxial_cylinder.py"
 
 
-def eroded_cube(q, schedule, comm=MPI.COMM_WORLD):
-    """A quarter-symmetric cube sample (rollers on x0, y0, z0), cell pressures on the others."""
-    pset = load_parameter_set("hk-cdg-lab")
+def eroded_cube(q, schedule, comm=MPI.COMM_WORLD, domain=None, materials=None):
+    """A quarter-symmetric cube sample (rollers on x0, y0, z0), cell pressures on the others;
+    ``domain`` (default cube(H, 2)) and ``materials`` (default hk-cdg-lab) for a zoned one."""
+    pset = load_parameter_set("hk-cdg-lab") if materials is None else None
     flow = [FlowBC("z0", "head", lambda t: H + schedule(t) * H), FlowBC("z1", "head", H)]
     mech = [MechanicsBC(f"{a}0", "roller", axis=i) for i, a in enumerate("xyz")] + [
         MechanicsBC("x1", "pressure", SIGMA3), MechanicsBC("y1", "pressure", SIGMA3),
         MechanicsBC("z1", "pressure", SIGMA3 + q)]
     initial = np.array([-SIGMA3, -SIGMA3, -(SIGMA3 + q), 0.0, 0.0, 0.0])
     options = CouplingOptions(dt_initial=30.0, dt_max=120.0, gravity=True)
-    model = SuffusionModel(cube(H, 2, comm), pset, flow, None, options,
+    model = SuffusionModel(domain or cube(H, 2, comm), pset, flow, None, options, materials=materials,
                            mechanics=MechanicsSetup(initial_stress=initial, bcs=mech, seepage_force=False))
     return model, pset
 

@@ -278,5 +278,8 @@ def test_loaded_ground_heaves_as_the_artesian_head_rises_and_only_the_lower_laye
     eroded = comm.allreduce(float(model.m_e.x.array[soil[soil < model.n_owned]].min(initial=1.0)), op=MPI.MIN)
     assert eroded > 1e-3
     assert abs(model.fines_balance_error()) < 1e-12
-    # the water rises through the ground: in at the base, out at the surface
+    # the water rises through the ground: in at the base, out at the surface. (No 1e-8 balance
+    # here: the last flow solve of a step used the skeleton source -div v_s of the stagger
+    # iterate before the last, so inflow and outflow differ by that source's last change,
+    # measured 5e-7 of the inflow at 8 h, within the stagger tolerance.)
     assert model.discharge["bottom"] < 0.0 < model.discharge["ground_surface"]

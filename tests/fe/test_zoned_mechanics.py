@@ -15,12 +15,12 @@ from mpi4py import MPI
 
 from suffem.constitutive import bulk_modulus, shear_modulus
 from suffem.errors import SuffemInputError
-from suffem.fe.coupling import CouplingOptions, Material, MechanicsSetup, SuffusionModel
+from suffem.fe.coupling import Material
 from suffem.fe.domain import cube
-from suffem.fe.flow import FlowBC
 from suffem.fe.mechanics import MechanicsBC, SkeletonMechanics
 from suffem.parameters import load_parameter_set
 from suffem.schedules import staged_gradient_schedule
+from test_coupled_triaxial import eroded_cube  # the cube sample, here in two layers
 
 H = 0.1  # [m]
 SIGMA3, Q = 50e3, 100e3  # [Pa]
@@ -76,15 +76,9 @@ def test_layers_unload_each_with_its_own_moduli():
 
 
 def eroded_layered_sample(materials, minutes=240.0):
+    """The cube sample of test_coupled_triaxial (q = 100 kPa, staged seepage) in two layers."""
     schedule = staged_gradient_schedule(minutes * 60.0)
-    flow = [FlowBC("z0", "head", lambda t: H + schedule(t) * H), FlowBC("z1", "head", H)]
-    mech = [MechanicsBC(f"{a}0", "roller", axis=i) for i, a in enumerate("xyz")] + [
-        MechanicsBC("x1", "pressure", SIGMA3), MechanicsBC("y1", "pressure", SIGMA3),
-        MechanicsBC("z1", "pressure", SIGMA3 + Q)]
-    initial = np.array([-SIGMA3, -SIGMA3, -(SIGMA3 + Q), 0.0, 0.0, 0.0])
-    options = CouplingOptions(dt_initial=30.0, dt_max=120.0, gravity=True)
-    model = SuffusionModel(layered_box(), None, flow, None, options, materials=materials,
-                           mechanics=MechanicsSetup(initial_stress=initial, bcs=mech, seepage_force=False))
+    model, _ = eroded_cube(Q, schedule, domain=layered_box(), materials=materials)
     model.run(minutes * 60.0, breakpoints=list(schedule.times))
     return model
 
