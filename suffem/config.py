@@ -19,7 +19,7 @@ REQUIRED = object()
 
 @dataclass(frozen=True)
 class Key:
-    kind: str  # "number", "numbers" (a number or a list of numbers), "string", "bool", "table"
+    kind: str  # "number", "integer", "numbers" (a number or a list of numbers), "string", "bool", "table"
     default: object = REQUIRED
     low: float | None = None  # inclusive unless low_open
     high: float | None = None
@@ -30,11 +30,11 @@ class Key:
     def allowed(self) -> str:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
-        if self.kind in ("number", "numbers"):
+        if self.kind in ("number", "integer", "numbers"):
             lo = "-inf" if self.low is None else f"{self.low:g}"
             hi = "inf" if self.high is None else f"{self.high:g}"
             bracket = "(" if self.low_open else "["
-            many = "a number or a list of numbers" if self.kind == "numbers" else "a number"
+            many = {"numbers": "a number or a list of numbers", "integer": "an integer"}.get(self.kind, "a number")
             return f"{many} in {bracket}{lo}, {hi}]"
         return {"string": "a string", "bool": "true or false", "table": "a table"}[self.kind]
 
@@ -52,6 +52,12 @@ def _check_number(value, key: Key, field: str) -> float:
 def _check(value, key: Key, field: str):
     if key.kind == "number":
         return _check_number(value, key, field)
+    if key.kind == "integer":
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)  # 4.0 is 4; 2.7 is refused, never truncated
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SuffemInputError(f"{field}: must be {key.allowed()} (got {value!r})")
+        return int(_check_number(value, key, field))
     if key.kind == "numbers":
         values = value if isinstance(value, list) else [value]
         if not values:

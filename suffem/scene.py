@@ -82,6 +82,12 @@ SCHEMA = {
         "every": Key("number", default=None, low=0.0, low_open=True, help="XDMF interval (default: end / 20)"),
         "xdmf": Key("bool", default=True),
         "figures": Key("bool", default=True),
+        "overwrite": Key("bool", default=False,
+                         help="replace the results of an earlier run in the folder (also: suffem run --overwrite)"),
+        "checkpoint_every_steps": Key("integer", default=0, low=0,
+                                      help="a checkpoint every this many steps (0: by wall time only)"),
+        "checkpoint_every_min": Key("number", default=10.0, low=0.0,
+                                    help="a checkpoint every this many minutes of wall time (0: none by time)"),
     },
     # tables of named entries, checked entry by entry below
     "materials": Key("table"),

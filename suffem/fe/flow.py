@@ -35,7 +35,7 @@ import numpy as np
 import ufl
 from petsc4py import PETSc
 
-from ..errors import SuffemInputError
+from ..errors import SolverFailure, SuffemInputError
 from ..permeability import kozeny_carman_factor, suspension_density
 from ..mathops import ufl_ops
 from . import compat
@@ -238,6 +238,8 @@ class DarcyFlow:
         self._time, self._seepage_start = 0.0, True
         self.A = dolfinx.fem.petsc.create_matrix(self.a)
         self.b = dolfinx.fem.petsc.create_vector(self.L)
+        self._scaling = self.b.duplicate()  # 1/sqrt|diag A|: the symmetric scaling of each solve
+        self._scaled_solution = self.b.duplicate()
         self.ksp = self._make_solver(solver, rtol)
         self._indicators = self._boundary_indicators()
         self.timings = {"assemble": 0.0, "solve": 0.0}  # accumulated wall time [s]
@@ -439,7 +441,7 @@ class DarcyFlow:
             if iteration > 1 and change[2] < 1e-7 and change[0] <= opt.tolerance * max(change[1], 1.0):
                 break
         else:
-            raise RuntimeError(
+            raise SolverFailure(
                 f"unconfined seepage: the Picard iteration did not converge in {opt.max_iterations} iterations "
                 f"(pressure change {change[0] / max(change[1], 1.0):.2e}); lower unconfined.relaxation or "
                 f"widen unconfined.transition")
@@ -457,7 +459,12 @@ class DarcyFlow:
         return np.clip((self.k_r.x.array - k_res) / (1.0 - k_res), 0.0, 1.0)
 
     def _solve_linear(self) -> int:
-        """Assemble and solve the linear pressure problem with the current coefficients."""
+        """Assemble and solve the linear pressure problem with the current coefficients.
+
+        The system is scaled symmetrically by its diagonal, D A D y = D b with D = |diag A|^-1/2,
+        x = D y: the entries scale with the mobility k/(nu rho) (about 1e-14 in a clay core of
+        K = 1e-10 m/s, 1e-4 in gravel), and the pivot and convergence tests of LU and AMG are
+        absolute (theory section 7, "Scaling of the pressure system")."""
         bcs = [bc for _, _, bc, _ in self._dirichlet]
         tic = time.perf_counter()
         self.A.zeroEntries()
@@ -469,14 +476,25 @@ class DarcyFlow:
         dolfinx.fem.petsc.apply_lifting(self.b, [self.a], bcs=[bcs])
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         dolfinx.fem.petsc.set_bc(self.b, bcs)
+        d = self._scaling
+        self.A.getDiagonal(d)
+        d.abs()
+        d.sqrtabs()
+        d.reciprocal()
+        self.A.diagonalScale(d, d)
+        self.b.pointwiseMult(self.b, d)
         self.ksp.setOperators(self.A)
-        x = compat.petsc_vector(self.p)
         toc = time.perf_counter()
-        self.ksp.solve(self.b, x)
+        self.ksp.solve(self.b, self._scaled_solution)
         self.timings["assemble"] += toc - tic
         self.timings["solve"] += time.perf_counter() - toc
-        if self.ksp.getConvergedReason() < 0:
-            raise RuntimeError(f"pressure solve did not converge (reason {self.ksp.getConvergedReason()})")
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            raise SolverFailure(f"pressure solve did not converge (PETSc reason {reason}, "
+                                f"{self.ksp.getIterationNumber()} iterations, solver {self.solver!r}); "
+                                f"try [solver] flow_solver = \"{'amg' if self.solver == 'lu' else 'lu'}\"")
+        x = compat.petsc_vector(self.p)
+        x.pointwiseMult(self._scaled_solution, d)
         self.p.x.scatter_forward()
         return self.ksp.getIterationNumber()
 
