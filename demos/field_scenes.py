@@ -26,7 +26,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from suffem.fe.scene_model import run_scene
+from suffem.fe.scene_run import run_scene
 from suffem.scene import validate_scene
 
 SCENES = Path(__file__).parents[1] / "scenes"

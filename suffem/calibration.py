@@ -80,6 +80,11 @@ TABLE2_CONDITIONS = (
     (4, 50, 0.3), (4, 50, 0.5), (4, 50, 0.75),
 )
 
+#: the data column each parameter multiplies: Eq. 2 k3 (v - v_fc), k1 p/p_ref, k2 (eta/M_p)^c;
+#: Eq. 1 lambda v^a (p/p_ref)^b t. Without spread in the column these cannot be determined.
+M_INF_PREDICTORS = {"v": ("k3",), "p": ("k1",), "eta": ("k2", "c")}
+RATE_PREDICTORS = {"v": ("a",), "p": ("b",)}
+
 # bounds of the Eq. 2 parameters (reported units). m0 <= 100 % keeps m_inf below the clip at
 # 1 of final_mass_loss; c >= 0.05 keeps (eta/M_p)^c away from 0^0 = 1 at eta = 0.
 _M_INF_BOUNDS = {"m0": (0.0, 100.0), "c": (0.05, 50.0)}
@@ -174,10 +179,15 @@ class FitResult:
                          f"{self.units[name]}")
         ctx = ", ".join(f"{k} = {v}" for k, v in self.context.items())
         lines.append(f"  given: {ctx}")
+        if not self.success:
+            status = "NOT CONVERGED: " + self.message
+        elif self.r2 < 0:
+            status = "NOT A FIT: R^2 < 0, the law fits these data worse than their mean does"
+        else:
+            status = "converged"
         lines.append(
             f"  fit: n = {self.n_points} points, {self.n_free} free parameters, "
-            f"R^2 = {self.r2:.6f}, RMSE = {self.rmse:.4g} %, "
-            f"{'converged' if self.success else 'NOT CONVERGED: ' + self.message}"
+            f"R^2 = {self.r2:.6f}, RMSE = {self.rmse:.4g} %, {status}"
         )
         lines.extend(f"  note: {note}" for note in self.notes)
         return "\n".join(lines)
@@ -609,6 +619,29 @@ def predict_mass_loss(t, v, p, eta, fit: FitResult | StressDependentErosionParam
 
 
 # ---------------------------------------------------------------- CSV reading
+def check_determinable(path, columns: dict, free: Sequence[str], predictors: dict,
+                       equation: str) -> None:
+    """Refuse data (the file ``path``: {column: values}) that cannot determine the ``free``
+    parameters of ``equation``: fewer distinct rows than free parameters, or one value in every
+    row of a column that a free parameter multiplies (``predictors``: {column: parameters})."""
+    distinct = np.unique(np.column_stack(list(columns.values())), axis=0).shape[0]
+    if distinct < len(free):
+        raise SuffemInputError(
+            f"{path}: {distinct} distinct row(s) of columns {', '.join(columns)} for {len(free)} "
+            f"free parameters of {equation} ({', '.join(free)}); need at least {len(free)} "
+            "distinct rows, or hold parameters with --fix NAME=VALUE")
+    for column, names in predictors.items():
+        held = [name for name in names if name in free]
+        values = columns[column]
+        if held and np.ptp(values) == 0:
+            unit = "" if DATA_UNITS[column] == "1" else f" {DATA_UNITS[column]}"
+            hold = " ".join(f"--fix {name}=VALUE" for name in held)
+            raise SuffemInputError(
+                f"{path}: column {column!r} has the one value {values[0]:g}{unit} in every row, so "
+                f"{', '.join(held)} of {equation} cannot be determined; give rows at several "
+                f"{column}, or hold {'them' if len(held) > 1 else 'it'} with {hold}")
+
+
 def _read_rows(path, required: Sequence[str]):
     """Rows of a CSV as (line number, {column: text}); lines starting with '#' are comments."""
     path = Path(path)
@@ -941,6 +974,13 @@ def _run(args) -> int:
     # read and validate both files before any fit
     data = read_m_inf_csv(args.m_inf)
     curves = read_curves_csv(args.curves) if args.curves else None
+    check_determinable(args.m_inf, {c: getattr(data, c) for c in ("v", "p", "eta")},
+                       [n for n in M_INF_PARAMETERS if n not in fixed_m], M_INF_PREDICTORS, "Eq. 2")
+    if curves is not None:
+        columns = {c: np.concatenate([np.broadcast_to(getattr(k, c), k.t.shape) for k in curves])
+                   for c in ("t", "v", "p", "eta")}
+        check_determinable(args.curves, columns, [n for n in RATE_PARAMETERS if n not in fixed_r],
+                           RATE_PREDICTORS, "Eq. 1")
 
     m_fit = fit_final_mass_loss(data.v, data.p, data.eta, data.m_inf, args.M_p, args.p_ref,
                                 fixed=fixed_m, m_inf_velocity_unit=args.m_inf_velocity_unit)

@@ -45,8 +45,11 @@ def _check(args) -> int:
     from .config import read_run_file
     from .parameters import load_parameter_set
 
+    from .cost import check_rev_cost, check_triaxial_cost
+
     cfg = read_run_file(args.run_file)
     load_parameter_set(cfg["material"]["parameter_set"], cfg["material"]["overrides"])
+    {"rev": check_rev_cost, "triaxial": check_triaxial_cost}[cfg["kind"]](cfg)
     print(f"{args.run_file}: ok ({cfg['kind']} run)")
     return 0
 
@@ -56,9 +59,15 @@ def _check_scene(path) -> int:
     from mpi4py import MPI
 
     from .fe.scene_model import build_scene_domain, check_against_mesh
-    from .scene import read_scene
+    from .lifecycle import prepare_error_agreement
 
-    scene = read_scene(path)
+    prepare_error_agreement()
+    scene = _read_scene_on_every_rank(path, MPI.COMM_WORLD)
+    estimate = _check_cost(scene, MPI.COMM_WORLD, force=False)  # before meshing: gmsh may not survive it
+    if MPI.COMM_WORLD.rank == 0:
+        from .cost import describe_estimate
+
+        print(describe_estimate(estimate))
     domain = build_scene_domain(scene, MPI.COMM_WORLD)
     check_against_mesh(scene, domain)
     cells = domain.comm.allreduce(domain.mesh.topology.index_map(domain.tdim).size_local)
@@ -70,17 +79,57 @@ def _check_scene(path) -> int:
 
 
 # ---------------------------------------------------------------- run
+def _read_scene_on_every_rank(path, comm):
+    """The scene, read by every rank, which must all have been given the same file."""
+    import hashlib
+
+    from .lifecycle import agree
+    from .scene import read_scene
+
+    scene = agree(comm, read_scene, path)
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    given = comm.allgather((str(path), digest))
+    if len({d for _, d in given}) > 1:
+        names = ", ".join(f"rank {rank}: {name}" for rank, (name, _) in enumerate(given))
+        err = SuffemInputError(f"the ranks were given different scenes ({names}); give every rank the same file")
+        err.collective = True
+        raise err
+    return scene
+
+
+def _check_cost(scene, comm, force: bool, directory=None) -> dict:
+    """The cost estimate of a scene (suffem.cost), refused when far beyond the machine unless
+    forced; rank 0 decides (a .msh file is read once), every rank agrees."""
+    from .cost import check_scene_cost
+    from .lifecycle import agree
+
+    estimate = agree(comm, lambda: check_scene_cost(scene, force=force, directory=directory, ranks=comm.size)
+                     if comm.rank == 0 else None)
+    return comm.bcast(estimate, root=0)
+
+
 def _run(args) -> int:
+    import functools
     import logging
 
     from mpi4py import MPI
 
-    from .fe.scene_model import run_scene
-    from .scene import read_scene
+    from .fe.scene_run import run_scene
+    from .lifecycle import StopSignals, prepare_error_agreement
 
+    comm = MPI.COMM_WORLD
+    prepare_error_agreement()
     logging.getLogger().setLevel(logging.WARNING)  # the JIT's INFO lines
-    scene = read_scene(args.scene)
-    summary = run_scene(scene, MPI.COMM_WORLD, out=args.out)
+    scene = _read_scene_on_every_rank(args.scene, comm)
+    _check_cost(scene, comm, force=args.force, directory=args.out)
+    if not args.debug:
+        from .fe.compat import silence_hdf5_diagnostics
+
+        silence_hdf5_diagnostics()  # a full disk: suffem's one line, not HDF5's error stack
+    stream = functools.partial(print, flush=True)  # a log under a scheduler keeps every line
+    with StopSignals(comm, stream=stream) as stop:
+        summary = run_scene(scene, comm, out=args.out, stream=stream, restart=args.restart,
+                            overwrite=args.overwrite, stop=stop)
     return 1 if summary["failure"] and args.fail_on_failure else 0
 
 
@@ -133,17 +182,19 @@ def _run_outputs(run: str) -> tuple[Path, Path]:
 
 
 def _plot_history(path: Path, args) -> int:
-    import csv
-
-    from .fe.scene_model import history_figure
+    from .fe.output import read_integrals_csv
+    from .fe.scene_run import history_figure
 
     if not path.exists():
         raise SuffemInputError(f"plot: {path} does not exist; give a run directory or its integrals.csv")
-    with path.open() as handle:
-        rows = [{k: (float(v) if v not in ("", None) else math.nan) for k, v in row.items()}
-                for row in csv.DictReader(handle)]
-    if not rows or "t_s" not in rows[0]:
-        raise SuffemInputError(f"plot: {path} has no rows with a t_s column (not an integrals.csv of suffem run)")
+    try:
+        rows, note = read_integrals_csv(path)
+    except (ValueError, UnicodeDecodeError) as err:
+        raise SuffemInputError(f"plot: {path}: {err}") from None
+    if not rows:
+        raise SuffemInputError(f"plot: {path} has no complete rows yet (the run wrote none)")
+    if note:
+        print(f"{path}: {note}")
     out = Path(args.out) if args.out else path.with_name("history.png")
     print(f"wrote {history_figure(rows, out, args.title or path.parent.name)}")
     return 0
@@ -200,8 +251,11 @@ def _rev(args) -> int:
     from .config import read_run_file
     from .runs import run_rev_config, write_rev_outputs
 
+    from .cost import check_rev_cost
+
     cfg = read_run_file(args.run_file, kind="rev")
     directory = Path(args.out or cfg["output"]["directory"])
+    check_rev_cost(cfg, force=args.force, directory=directory)
     result, labels = run_rev_config(cfg)
     files = write_rev_outputs(result, labels, directory, title=cfg["title"],
                               figure=cfg["output"]["figure"] and not args.no_figure)
@@ -220,8 +274,11 @@ def _triaxial(args) -> int:
     from .config import read_run_file
     from .triaxial_runs import run_triaxial_config, write_triaxial_outputs
 
+    from .cost import check_triaxial_cost
+
     cfg = read_run_file(args.run_file, kind="triaxial")
     directory = Path(args.out or cfg["output"]["directory"])
+    check_triaxial_cost(cfg, force=args.force, directory=directory)
     result, labels = run_triaxial_config(cfg)
     for path in write_triaxial_outputs(result, labels, directory, cfg):
         print(f"wrote {path}")
@@ -313,10 +370,26 @@ def _mesh_write(args) -> int:
     return 0
 
 
+_EXIT_CODES_TEXT = """\
+SIGTERM, SIGINT or SIGUSR1 stop a run after the step under way, with a checkpoint (a second
+signal stops at once); under Open MPI's mpirun send SIGUSR1 (mpirun follows SIGTERM with SIGKILL).
+
+exit codes: 0 completed; 1 the soil failed (with --fail-on-failure); 2 refused input (scene,
+files, output folder); 3 a step or a solver failed; 4 the record could not be written (disk
+full); 5 internal error (a bug: rerun with --debug); 128 + N stopped by signal N (130 SIGINT,
+138 SIGUSR1, 143 SIGTERM). After 3, 4 and 128 + N: suffem run SCENE --restart."""
+
+
+FORCE_HELP = ("run even when the cost estimate (suffem check shows it) is far beyond this machine: "
+              "memory, disk, millions of steps")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="suffem", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"suffem {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("params", help="list the shipped parameter sets or show one")
@@ -329,15 +402,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_check)
 
     p = sub.add_parser("run", help="run a finite-element scene (also under mpirun -n N)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run the scene described by a TOML file: mesh, materials per zone, "
-                                   "physics switches, boundary conditions, schedules, outputs. See the "
-                                   "files in scenes/ for every section; `suffem check SCENE` validates "
-                                   "one first. Writes fields.xdmf (ParaView), integrals.csv, "
-                                   "summary.json and PNG figures.")
+                                   "physics switches, boundary conditions,\nschedules, outputs. See the "
+                                   "files in scenes/ for every section; `suffem check SCENE` validates one "
+                                   "first.\nWrites fields.xdmf (ParaView), integrals.csv, summary.json, "
+                                   "checkpoint.h5 and PNG figures, as it goes.\n\n" + _EXIT_CODES_TEXT)
     p.add_argument("scene")
     p.add_argument("--out", help="output directory (default: the scene's output.directory)")
+    p.add_argument("--restart", action="store_true",
+                   help="continue the run in the output directory from its last checkpoint (checkpoint.h5): "
+                        "after a stop signal, a failed step (change the [solver] or [time] keys first) or "
+                        "to go on beyond time.end")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of an earlier run in the output directory (else it is refused)")
     p.add_argument("--fail-on-failure", action="store_true",
                    help="exit 1 when the soil failed during the run (default: a reported event, exit 0)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(handler=_run)
 
     _add_plot(sub)
@@ -348,6 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_file")
     p.add_argument("--out", help="output directory (default: the run file's output.directory)")
     p.add_argument("--no-figure", action="store_true", help="skip the PNG")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(handler=_rev)
 
     p = sub.add_parser("triaxial", help="strain-controlled drained triaxial test of the point model",
@@ -355,10 +437,14 @@ def build_parser() -> argparse.ArgumentParser:
                                    "see demos/triaxial.toml for every key.")
     p.add_argument("run_file")
     p.add_argument("--out", help="output directory")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(handler=_triaxial)
 
     _add_calibrate(sub)
     _add_mesh(sub)
+    for command in sub.choices.values():  # --debug after the subcommand too
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help="show the Python traceback of an error")
     return parser
 
 
@@ -370,9 +456,12 @@ def main(argv=None) -> int:
         return 0
     try:
         return args.handler(args)
-    except SuffemInputError as err:
-        print(f"suffem {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    except BaseException as err:  # noqa: BLE001  (every way out is one line and an exit code)
+        if isinstance(err, SystemExit):
+            raise
+        from .lifecycle import report_error
+
+        return report_error(err, args.command, debug=args.debug)
 
 
 if __name__ == "__main__":

@@ -95,11 +95,19 @@ def validate(table: dict, schema: dict, where: str = "") -> dict:
 
 
 def load_toml(path: str | Path) -> dict:
+    """The table of a TOML file; every way a file can be wrong is a SuffemInputError naming it."""
     path = Path(path)
     if not path.exists():
         raise SuffemInputError(f"run file: {path} does not exist")
+    if path.is_dir():
+        raise SuffemInputError(f"run file: {path} is a folder; give a scene or run file (.toml), e.g. scenes/dam_core.toml")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise SuffemInputError(f"run file {path}: not a text file (not UTF-8 at byte {err.start}); give a "
+                               f"scene or run file (.toml)") from None
+    except OSError as err:
+        raise SuffemInputError(f"run file {path}: cannot be read ({err.strerror or err})") from None
     except tomllib.TOMLDecodeError as err:
         raise SuffemInputError(f"run file {path}: not valid TOML ({err})") from None
 
@@ -148,7 +156,7 @@ TRIAXIAL_SCHEMA = {
     },
     "loading": {
         "axial_strain_max": Key("number", default=0.3, low=0.0, low_open=True, high=0.8),
-        "n_steps": Key("number", default=600, low=1),
+        "n_steps": Key("integer", default=600, low=1),
     },
     "output": {
         "directory": Key("string", default="output/triaxial"),

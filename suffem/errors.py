@@ -14,9 +14,11 @@ class SuffemInputError(ValueError):
 class SuffemComputationError(RuntimeError):
     """A computation that cannot go on: a time step or a solver failed. Exit code 3.
 
-    The run's record up to the last accepted step is kept; the message says what to change."""
+    The run's record up to the last accepted step is kept; the message says what to change.
+    Raised on every rank alike: the decisions behind it are taken on reduced values."""
 
     exit_code = 3
+    collective = True
 
 
 class SolverFailure(SuffemComputationError):

@@ -672,8 +672,11 @@ def build_domain(name: str, comm=None, **params):
             except Exception as err:  # noqa: BLE001  (sent to the other ranks, then raised)
                 info = err
         info = comm.bcast(info, root=0)
-        if isinstance(info, Exception):
+        if isinstance(info, SuffemInputError):
             raise info
+        if isinstance(info, Exception):  # gmsh raises a bare Exception with its own message
+            raise SuffemInputError(f"mesh ({name}): gmsh could not mesh it ({info}); change mesh.parameters "
+                                   f"(the sizes, or the dimensions that make a zone vanish)")
         mesh, cell_tags, facet_tags = compat.gmsh_model_to_mesh(gmsh.model, comm, 0, gdim=info["gdim"])
     return Domain(mesh, facet_tags, info["facets"], cell_tags, info["cells"])
 
@@ -689,16 +692,25 @@ def write_msh(name: str, path: str | Path, **params) -> Path:
     return path
 
 
+def open_msh(gmsh, path) -> None:
+    """gmsh.open of a mesh file; a missing file or one gmsh cannot read is a SuffemInputError."""
+    if not Path(path).is_file():
+        raise SuffemInputError(f"mesh {path}: no such file")
+    try:
+        gmsh.open(str(path))
+    except Exception as err:  # noqa: BLE001  (gmsh raises a bare Exception with its message)
+        raise SuffemInputError(f"mesh {path}: gmsh cannot read it ({err}); give a mesh file written by gmsh "
+                               f"(.msh, format 4.1 or 2.2)") from None
+
+
 def describe_msh(path: str | Path) -> dict:
     """What a .msh file holds: {"dim", "nodes", "cells", "cell_groups": {name: n},
     "facet_groups": {name: n}} with element counts per named physical group."""
     import numpy as np
 
     path = Path(path)
-    if not path.is_file():
-        raise SuffemInputError(f"mesh {path}: no such file")
     with _gmsh_session("describe") as gmsh:
-        gmsh.open(str(path))  # opening merges into a new model of its own
+        open_msh(gmsh, path)  # opening merges into a new model of its own
         groups = gmsh.model.getPhysicalGroups()
         dim = max((d for d, _ in groups), default=gmsh.model.getDimension())
         counts = {}
@@ -714,3 +726,238 @@ def describe_msh(path: str | Path) -> dict:
     facets = {name: n for (d, _), (name, n) in counts.items() if d == dim - 1}
     return {"dim": dim, "nodes": n_nodes, "cells": sum(cells.values()), "cell_groups": cells,
             "facet_groups": facets}
+
+
+# ---------------------------------------------------------------- cell-count estimates (no gmsh)
+#: Area of a gmsh triangle of edge h, per h^2: the equilateral triangle's sqrt(3)/4. Measured
+#: on the uniform ``ground`` meshes (sizes 0.05-1 m): area / (size^2 cells) = 0.41-0.43.
+TRIANGLE_AREA = math.sqrt(3.0) / 4.0
+#: Extra triangles per node on the boundary of a uniform mesh (fitted to the ground and the
+#: cylinder's disk: 0.14-0.97, the disk the most; with 0.5 coarse disks come out 0.83-1.0 of real).
+BOUNDARY_TRIANGLES_PER_NODE = 0.5
+#: The steepest growth of the element size gmsh follows [m per m]: a ramp of slope s =
+#: (size - size_fine) / refine_distance is counted with the slope s / (1 + s / MAX_GRADING),
+#: so the mesh near a fine curve grows more slowly than the size field asks when s is large.
+#: Fitted to the tunnel: without it, s = 0.09, 0.5 and 2.5 gave 0.96, 0.75 and 0.47 of the
+#: real count, with it 0.98, 0.94 and 1.02.
+MAX_GRADING = 2.0
+#: Points of the sampling grid over a 2D section (cell-centred; a dam's estimate costs 30-70 ms).
+ESTIMATE_GRID_POINTS = 250_000
+#: Estimates saturate here (a count that still fits an int64; no machine meshes 1e18 cells).
+ESTIMATE_SATURATION = 10**18
+
+
+def _with_defaults(name: str, params: dict) -> dict:
+    """The generator's parameters with the defaults of its signature filled in (checked first)."""
+    check_parameters(name, **params)
+    arguments = inspect.signature(GENERATORS[name]).bind(None, **params)
+    arguments.apply_defaults()
+    return dict(list(arguments.arguments.items())[1:])
+
+
+def _polygon_area(points) -> float:
+    """Area of a simple polygon [(x, y)] [m2] (shoelace)."""
+    import numpy as np
+
+    p = np.asarray(points, dtype=float)
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _inside_polygon(x, y, points):
+    """Boolean array: which points (x, y) lie inside the polygon [(x, y)] (even-odd rule;
+    vectorised over the points, a loop over the polygon's edges)."""
+    import numpy as np
+
+    inside = np.zeros(np.shape(x), dtype=bool)
+    p = np.asarray(points, dtype=float)
+    for (x1, y1), (x2, y2) in zip(p, np.roll(p, -1, axis=0)):
+        if y1 == y2:
+            continue
+        crosses = (y1 > y) != (y2 > y)
+        inside ^= crosses & (x < x1 + (y - y1) * (x2 - x1) / (y2 - y1))
+    return inside
+
+
+def _distance_to_polygons(x, y, polygons):
+    """Distance [m] of the points (x, y) to the nearest edge of any of the polygons."""
+    import numpy as np
+
+    d = np.full(np.shape(x), np.inf)
+    for points in polygons:
+        p = np.asarray(points, dtype=float)
+        for a, b in zip(p, np.roll(p, -1, axis=0)):
+            ab = b - a
+            t = np.clip(((x - a[0]) * ab[0] + (y - a[1]) * ab[1]) / float(ab @ ab), 0.0, 1.0)
+            d = np.minimum(d, np.hypot(x - a[0] - t * ab[0], y - a[1] - t * ab[1]))
+    return d
+
+
+def _sampling_grid(x0: float, x1: float, y0: float, y1: float):
+    """Cell centres of a regular grid over [x0, x1] x [y0, y1] with about
+    ESTIMATE_GRID_POINTS points, at least 50 across: (x, y, cell area [m2], spacing [m])."""
+    import numpy as np
+
+    spacing = min(math.sqrt((x1 - x0) * (y1 - y0) / ESTIMATE_GRID_POINTS), (x1 - x0) / 50, (y1 - y0) / 50)
+    nx, ny = (max(1, int(math.ceil(length / spacing))) for length in (x1 - x0, y1 - y0))
+    dx, dy = (x1 - x0) / nx, (y1 - y0) / ny
+    x, y = np.meshgrid(x0 + dx * (np.arange(nx) + 0.5), y0 + dy * (np.arange(ny) + 0.5), indexing="ij")
+    return x.ravel(), y.ravel(), dx * dy, max(dx, dy)
+
+
+def _graded_triangles(d, cell_area: float, spacing: float, size_fine: float, size: float,
+                      distance: float) -> float:
+    """Triangles outside the refined zones, where :func:`_size_fields` sets the size
+    h(d) = min(size, size_fine + s d) at the distance d [m] from the fine curves.
+
+    ``d`` holds the distances of the grid points (each of ``cell_area`` [m2]) that lie in the
+    model and outside the refined zones; each counts cell_area / (TRIANGLE_AREA h(d)^2). The
+    slope s is (size - size_fine) / distance, limited by MAX_GRADING. Within a few grid spacings
+    of the curves, where a tiny size_fine makes 1/h^2 vary faster than the grid resolves, the
+    band's area over its width (the curves' length) times the exact integral of 1/h^2 across
+    it replaces the point sum.
+    """
+    import numpy as np
+
+    if size <= size_fine:
+        return d.size * cell_area / TRIANGLE_AREA / size / size
+    slope = (size - size_fine) / distance if distance > 0 else math.inf
+    slope = MAX_GRADING if math.isinf(slope) else slope / (1.0 + slope / MAX_GRADING)
+    band = min(4.0 * spacing, (size - size_fine) / slope)
+    h = np.minimum(size, size_fine + slope * d)
+    far = d >= band
+    with np.errstate(over="ignore"):  # a size of 1e-200 m: an infinite count, saturated later
+        total = cell_area * float(np.sum(1.0 / h[far] ** 2))
+    # curves' length x the integral of 1/h^2 over 0 <= d < band, h = size_fine + slope d
+    length = cell_area * float(np.count_nonzero(~far)) / band
+    total += length * (1.0 / size_fine - 1.0 / (size_fine + slope * band)) / slope
+    return total / TRIANGLE_AREA
+
+
+def _uniform_triangles(area: float, perimeter: float, size: float) -> tuple[float, float]:
+    """(triangles, boundary nodes) of a uniform mesh of ``size`` [m] on ``area`` [m2]."""
+    boundary = perimeter / size
+    return area / TRIANGLE_AREA / size / size + BOUNDARY_TRIANGLES_PER_NODE * boundary, boundary
+
+
+def _mesh_estimate(dim: int, triangles: float, boundary_nodes: float, layers: int = 0) -> dict:
+    """{"dim", "cells", "nodes"} from the section's triangles: in 2D nodes = (triangles +
+    boundary nodes) / 2 + 1 (Euler's formula of a triangulation); extruded in ``layers``
+    layers each triangle makes 3 tetrahedra and each node a column of layers + 1 nodes."""
+    nodes = (triangles + boundary_nodes) / 2.0 + 1.0
+    if dim == 3:
+        triangles, nodes = 3.0 * layers * triangles, nodes * (layers + 1)
+    return {"dim": dim, "cells": int(min(triangles, ESTIMATE_SATURATION)),
+            "nodes": int(min(nodes, ESTIMATE_SATURATION))}
+
+
+# the parameters reach the _estimate_* functions checked (estimate_mesh), with their defaults
+def _estimate_cylinder(height, diameter, size) -> dict:
+    radius = diameter / 2.0
+    triangles, boundary = _uniform_triangles(math.pi * radius**2, 2.0 * math.pi * radius, size)
+    return _mesh_estimate(3, triangles, boundary, layers=max(1, int(round(height / size))))  # as build_cylinder
+
+
+def _estimate_ground(width, depth, layer_depths, size) -> dict:
+    return _mesh_estimate(2, *_uniform_triangles(width * depth, 2.0 * (width + depth), size))
+
+
+def _estimate_tunnel(**params) -> dict:
+    import numpy as np
+
+    p = params
+    x, y, cell, spacing = _sampling_grid(-p["width"] / 2, p["width"] / 2, -p["depth"], 0.0)
+    r = np.hypot(x, y + p["centre_depth"])
+    d = r[r > p["radius"]] - p["radius"]  # the ground around the opening: distance to the lining
+    triangles = _graded_triangles(d, cell, spacing, p["size_near"], p["size"], p["refine_distance"])
+    boundary = 2.0 * math.pi * p["radius"] / p["size_near"] + 2.0 * (p["width"] + p["depth"]) / p["size"]
+    return _mesh_estimate(2, triangles, boundary)
+
+
+def _estimate_dam(**params) -> dict:
+    import numpy as np
+
+    layout = dam_layout(**params)
+    zones = layout["zones"]
+    fine = [zones[name] for name in ("core", "filter", "cutoff") if name in zones]  # as build_dam
+    triangles = sum(_polygon_area(z) for z in fine) / TRIANGLE_AREA / params["size_core"] / params["size_core"]
+    x, y, cell, spacing = _sampling_grid(layout["x_left"], layout["x_right"],
+                                         -layout["foundation_depth"], layout["height"])
+    inside, refined = np.zeros(x.shape, dtype=bool), np.zeros(x.shape, dtype=bool)
+    for points in zones.values():
+        inside |= _inside_polygon(x, y, points)
+    for points in fine:
+        refined |= _inside_polygon(x, y, points)
+    coarse = inside & ~refined
+    d = _distance_to_polygons(x[coarse], y[coarse], fine)
+    triangles += _graded_triangles(d, cell, spacing, params["size_core"], params["size"],
+                                   params["refine_distance"])
+    # boundary nodes, for the node count: the section's bounding box at the general size
+    width, height = layout["x_right"] - layout["x_left"], layout["height"] + layout["foundation_depth"]
+    boundary = 2.0 * (width + height) / params["size"]
+    if params["extrude_length"] > 0:
+        return _mesh_estimate(3, triangles, boundary, layers=int(params["extrude_layers"]))
+    return _mesh_estimate(2, triangles, boundary)
+
+
+_ESTIMATES = {"cylinder": _estimate_cylinder, "dam": _estimate_dam, "tunnel": _estimate_tunnel,
+              "ground": _estimate_ground}
+
+
+def estimate_mesh(name: str, **params) -> dict:
+    """What the generator ``name`` will make with ``params``, without calling gmsh:
+    {"dim", "cells", "nodes"} (counts; see :func:`estimate_cells`).
+
+    Nodes follow from the triangles by Euler's formula, nodes = (triangles + boundary
+    nodes) / 2 + 1 (boundary nodes: perimeter / size; the tunnel's lining at size_near; the
+    dam's section taken as its bounding box), and for the extruded meshes (cylinder, dam with
+    ``extrude_length``) a column of layers + 1 nodes per node of the section. Measured
+    estimate / real nodes on the cases of :func:`estimate_cells`: cylinder 0.86-1.00, dam
+    0.94-1.26, tunnel 0.95-1.23, ground 1.00-1.02.
+    """
+    checked = _with_defaults(name, params)  # an unknown name or a bad value stops here
+    return _ESTIMATES[name](**checked)
+
+
+def estimate_cells(name: str, **params) -> int:
+    """The number of cells gmsh will make for the generator ``name`` with ``params``, without gmsh.
+
+    The parameters are checked first (:func:`check_parameters`: the same messages as the
+    generator's). The count follows the generator's layout (the ``*_layout`` zones) and its
+    mesh sizes: a triangle of edge h covers TRIANGLE_AREA h^2, so a zone of area A at size h
+    holds A / (TRIANGLE_AREA h^2) triangles (plus BOUNDARY_TRIANGLES_PER_NODE per boundary
+    node of the uniform meshes, which matters only for coarse disks); the refined zones
+    (dam: core, filter, cutoff) at their fine size; outside them the ramp of
+    :func:`_size_fields` (size_fine at the fine curves, the dam's refined zones or the tunnel's
+    lining, growing linearly to size at refine_distance), integrated over a grid of about
+    ESTIMATE_GRID_POINTS sampling points of the section (vectorised; exact near the curves,
+    see :func:`_graded_triangles`). Extruded meshes (the cylinder, a dam with
+    ``extrude_length``): 3 tetrahedra per triangle and layer. No gmsh, no loop over cells:
+    30-70 ms for a dam, 5 ms for a tunnel, microseconds otherwise; any size, however small,
+    gives a count (saturating at ESTIMATE_SATURATION = 1e18).
+
+    Measured estimate / real count (``describe_msh(write_msh(...))``, gmsh 4.8); "a / b / c"
+    is size / size_core (size_near) / refine_distance [m]:
+
+    - cylinder: default (size 0.01) 0.93; the scene triaxial_cylinder (0.025) 0.86;
+      0.005: 1.00; height 0.2, size 0.02: 0.83.
+    - dam: default 0.97; the scene dam_core 0.96; cutoff_depth 5: 0.97; no foundation, filter
+      or drain 0.97; extruded (10 m, 4 layers, 1.5 / 0.6) 0.94; refine_distance 0: 1.00;
+      2 / 0.1 / 6: 1.01; 5 / 0.05 / 10: 1.09; 3 / 0.05 / 2: 1.19; 5 / 0.1 / 1: 1.27.
+    - tunnel: default 0.98; the scenes tunnel_drained, tunnel_leaking 0.99; 5 / 0.05 / 10:
+      0.94; 5 / 0.01 / 2: 1.02; 4 / 0.02 / 3 with layer_depths 10, 20: 1.30.
+    - ground: default 1.02; the scene loaded_ground 1.01; size 0.1: 1.00; size 1: 1.01.
+    - the meshes of benchmarks/bench_scaling.py (their counts in benchmarks/README.md): the
+      dam_core scene at 0.12 / 0.045: 219 368 for 221 160 (0.99); the cylinder at 0.00625:
+      23 494 for 24 336 tetrahedra (0.97).
+
+    Where it errs high: gmsh meshes a curve that is not one of the fine curves (the dam's
+    core-filter interface, a layer interface near the tunnel) with the ramp's size at its
+    distance from them, so with a steep ramp the refined zones come out coarser than
+    size_fine (the 1.2-1.3 above). A refine_distance below the spacing of the Distance
+    field's samples on the fine curves (a few mm) loses the refinement in gmsh: the fine
+    curves are then meshed at ``size`` and the zones inside stay coarse when size / size_fine
+    is large (the tunnel with 4 / 0.1 / 0: 1.44; the dam with 4 / 0.1 / 0: 80, gmsh makes
+    205 cells). The estimate is then what the parameters ask for, not what gmsh 4.8 makes.
+    """
+    return estimate_mesh(name, **params)["cells"]

@@ -155,6 +155,51 @@ MECHANICS_SCHEMA = {
 
 EROSION_LAWS = {"stress-dependent": STRESS_DEPENDENT_SCHEMA, "stress-free": STRESS_FREE_SCHEMA}
 
+# The physical range of a value: name -> (low, high, low_open, high_open, unit of low, high and the
+# message; "1": dimensionless, "rate": the set's rate units, no conversion). The physical e0 and
+# fc0 have the ranges of a scene's [initial] keys; conductivities span 1e-13 to 1 m/s and more, so
+# only their sign is checked. Names without an entry (the exponents and coefficients of the
+# erosion law, m1, m2) may take any finite value.
+INF = math.inf
+RANGES = {
+    "physical": {
+        "rho_s": (0.0, INF, True, False, "kg/m3"),
+        "rho_f": (0.0, INF, True, False, "kg/m3"),
+        "nu_k": (0.0, INF, True, False, "m2/s"),
+        "hydraulic_conductivity": (0.0, INF, True, False, "m/s"),
+        "e0": (0.0, 5.0, True, False, "1"),
+        "fc0": (0.0, 1.0, False, True, "1"),
+    },
+    "erosion": {
+        "lambda": (0.0, INF, True, False, "rate"),
+        "m0": (0.0, 100.0, True, False, "%"),
+        "p_ref": (0.0, INF, True, False, "Pa"),
+        "p_min": (0.0, INF, True, False, "Pa"),
+        "M_p": (0.0, INF, True, False, "1"),
+        "lambda_e": (0.0, INF, True, False, "1/m"),
+        "fc_inf": (0.0, 1.0, False, False, "1"),
+    },
+    "mechanics": {
+        "G0": (0.0, INF, True, False, "Pa"),
+        "K0": (0.0, INF, True, False, "Pa"),
+        "n_el": (0.0, 1.0, False, False, "1"),
+        "p_at": (0.0, INF, True, False, "Pa"),
+        "n_p": (0.0, INF, False, False, "1"),
+        "n_d": (0.0, INF, False, False, "1"),
+        "A_d": (0.0, INF, False, False, "1"),
+        "d": (0.0, INF, False, False, "1"),
+        "phi_c": (0.0, 60.0, True, False, "deg"),
+        "e_hc_cr0": (0.0, 5.0, True, False, "1"),
+        "e_hf_cr0": (0.0, 5.0, True, False, "1"),
+        "lambda_c": (0.0, INF, False, False, "1"),
+        "xi": (0.0, INF, True, False, "1"),
+        "f_th": (0.0, 1.0, False, False, "1"),
+        "chi": (0.0, INF, True, False, "1"),
+        "R_d": (1.0, INF, False, False, "1"),
+        "k_p": (0.0, INF, True, False, "1"),
+    },
+}
+
 DEFAULT_P_MIN = 1e3  # [Pa]; guards (p/p_ref)^b for b < 0 (MODEL-NOTES 4)
 
 
@@ -200,17 +245,28 @@ def _read_group(raw: dict, group: str, schema: dict, skip=()) -> dict:
     return values
 
 
-def _positive(group: str, values: dict, names) -> None:
-    for name in names:
-        if name in values and not values[name] > 0:
-            raise SuffemInputError(f"{group}.{name}: must be > 0 (got {values[name]!r})")
+def _check_ranges(group: str, values: dict, schema: dict) -> None:
+    """Refuse a value (SI) outside its :data:`RANGES` entry, naming the range in its unit."""
+    for name, value in values.items():
+        if name not in RANGES[group]:
+            continue
+        low, high, low_open, high_open, unit = RANGES[group][name]
+        factor = 1.0 if unit == "rate" else si_factor(unit, schema[name][0], f"{group}.{name}")
+        below = value <= low * factor if low_open else value < low * factor
+        above = value >= high * factor if high_open else value > high * factor
+        if below or above:
+            shown = {"1": "[-]", "rate": "(in the set's rate units)"}.get(unit, unit)
+            if high == INF:
+                allowed = f"{'>' if low_open else '>='} {low:g} {shown}"
+            else:
+                allowed = f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'} {shown}"
+            got = f"{value / factor:g}" + ("" if unit in ("1", "rate") else f" {unit}")
+            raise SuffemInputError(f"{group}.{name}: must be {allowed} (got {got})")
 
 
 def _physical(raw) -> PhysicalParameters:
     v = _read_group(raw, "physical", PHYSICAL_SCHEMA)
-    _positive("physical", v, ["rho_s", "rho_f", "nu_k", "hydraulic_conductivity", "e0"])
-    if not 0.0 <= v["fc0"] < 1.0:
-        raise SuffemInputError(f"physical.fc0: must be in [0, 1) (got {v['fc0']})")
+    _check_ranges("physical", v, PHYSICAL_SCHEMA)
     return PhysicalParameters(**v)
 
 
@@ -222,15 +278,12 @@ def _erosion(raw):
             f"erosion.law: unknown law {law!r}; allowed: {', '.join(EROSION_LAWS)}"
         )
     v = _read_group(raw, "erosion", EROSION_LAWS[law], skip=("law",))
+    _check_ranges("erosion", v, EROSION_LAWS[law])
     if law == "stress-free":
-        _positive("erosion", v, ["lambda_e"])
         return StressFreeErosionParameters(**v)
-    _positive("erosion", v, ["lambda", "p_ref", "p_min", "M_p"])
     u_rate = si_factor(v["rate_velocity_unit"], "velocity", "erosion.rate_velocity_unit")
     t_rate = si_factor(v["rate_time_unit"], "time", "erosion.rate_time_unit")
     u_inf = si_factor(v["m_inf_velocity_unit"], "velocity", "erosion.m_inf_velocity_unit")
-    if not 0.0 < v["m0"] <= 1.0:
-        raise SuffemInputError(f"erosion.m0: must be in (0, 100] % (got {100 * v['m0']} %)")
     return StressDependentErosionParameters(
         # rate = lambda (v/u_rate)^a (p/p_ref)^b per t_rate  =  lam v_SI^a (p/p_ref)^b per s
         lam=v["lambda"] * u_rate ** (-v["a"]) / t_rate,
@@ -245,7 +298,7 @@ def _mechanics(raw) -> CriticalStateParameters | None:
     if "mechanics" not in raw:
         return None
     v = _read_group(raw, "mechanics", MECHANICS_SCHEMA)
-    _positive("mechanics", v, ["G0", "K0", "p_at", "phi_c", "R_d", "k_p", "chi"])
+    _check_ranges("mechanics", v, MECHANICS_SCHEMA)
     v.setdefault("k_p", None)
     return CriticalStateParameters(**v)
 

@@ -60,18 +60,22 @@ SCHEMA = {
         "alpha_1_m": Key("number", default=1.0, low=0.0, low_open=True),
         "n": Key("number", default=2.0, low=1.0, low_open=True),
         "relaxation": Key("number", default=0.5, low=0.0, low_open=True, high=1.0),
-        "anderson_depth": Key("number", default=5, low=0, high=50, help="Anderson acceleration (0: relaxed Picard)"),
+        "anderson_depth": Key("integer", default=5, low=0, high=50, help="Anderson acceleration (0: relaxed Picard)"),
     },
     "solver": {
         "coupling": Key("string", default="iterated", choices=("iterated", "one-pass")),
         "coupling_tol": Key("number", default=1e-8, low=0.0, low_open=True),
         "stagger": Key("string", default="iterated", choices=("iterated", "one-pass")),
         "stagger_tol": Key("number", default=1e-6, low=0.0, low_open=True),
+        "max_stagger_iterations": Key("integer", default=25, low=1, high=1000,
+                                      help="mechanics: flow-mechanics iterations per step before it is retried with dt/2"),
+        "split": Key("string", default="fixed-stress", choices=("fixed-stress", "drained"),
+                     help="mechanics: how the flow step sees the skeleton (fixed-stress: stable for every dt)"),
         "transport_scheme": Key("string", default="upwind", choices=("upwind", "supg")),
         "bound_tolerance": Key("number", default=1e-10, low=0.0, low_open=True, high=0.5,
                                help="round-off allowed outside 0 <= c <= 1 (SUPG needs ~1e-2)"),
         "dispersion_m2_s": Key("number", default=0.0, low=0.0),
-        "pressure_degree": Key("number", default=1, low=1, high=2),
+        "pressure_degree": Key("integer", default=1, low=1, high=2),
         "max_erosion_increment": Key("number", default=0.02, low=0.0, low_open=True, high=1.0),
         "flow_solver": Key("string", default="auto", choices=("auto", "lu", "amg"),
                            help="auto: LU for 2D meshes up to 50k pressure dofs, else CG + AMG"),
@@ -117,6 +121,10 @@ SCHEDULE_SCHEMA = {
     "scale": Key("number", default=1.0, help="value = offset + scale * f(t)"),
     "offset": Key("number", default=0.0),
 }
+FLOW_SCHEMA = {
+    "specific_storage_1_m": Key("number", default=0.0, low=0.0, high=1.0,
+                                help="S_s = rho_f g (compressibility of water and grains) [1/m]; 0: incompressible"),
+}
 FLOW_BC_SCHEMA = {
     "kind": Key("string", choices=FLOW_BC_KINDS),
     "value": Key("number", default=None, help="head/level [m], pressure [Pa] (also behind a leaking lining) "
@@ -129,7 +137,7 @@ MECHANICS_BC_SCHEMA = {
     "kind": Key("string", choices=MECHANICS_BC_KINDS),
     "value_kPa": Key("number", default=0.0, help="pressure (compression positive)"),
     "value_m": Key("number", default=0.0, help="displacement"),
-    "axis": Key("number", default=None, low=0, high=2, help="roller, displacement: 0, 1 or 2"),
+    "axis": Key("integer", default=None, low=0, high=2, help="roller, displacement: 0, 1 or 2"),
     "point": Key("numbers", default=None, help="restrict to the group's node nearest this point [m]"),
 }
 MECHANICS_SCHEMA = {
@@ -150,8 +158,8 @@ RANDOM_SCHEMA = {
     "zones": Key("string", default="", help="comma-separated zones (default: all)"),
     "std": Key("number", low=0.0, low_open=True, help="standard deviation (absolute)"),
     "correlation_length_m": Key("number", low=0.0, low_open=True),
-    "seed": Key("number", default=0, low=0),
-    "modes": Key("number", default=512, low=16, high=20000),
+    "seed": Key("integer", default=0, low=0),
+    "modes": Key("integer", default=512, low=16, high=20000),
 }
 
 
@@ -204,8 +212,15 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     if not physics["flow"]:
         raise SuffemInputError("physics.flow: must be true (every scene solves the seepage; "
                                "erosion, transport and mechanics are the switches)")
-    if physics["transport"] and not physics["erosion"]:
-        physics["transport"] = False  # nothing to carry: no fines become fluidised
+    if not physics["erosion"]:
+        if raw.get("physics", {}).get("transport") is True:
+            raise SuffemInputError("physics.transport: true needs physics.erosion = true (without erosion no "
+                                   "fines are fluidised, so there is nothing to carry); set transport = false "
+                                   "or leave it out")
+        physics["transport"] = False  # not written: off with erosion
+    if raw.get("unconfined") and not physics["unconfined"]:
+        raise SuffemInputError("unconfined: the scene has an [unconfined] table but physics.unconfined = false; "
+                               "set physics.unconfined = true or remove the table")
 
     # ---- time (to seconds)
     time = scene["time"]
@@ -215,7 +230,12 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     time["dt_max_s"] = (time["dt_max"] or time["end"] / 20.0) * factor
     time["dt_min_s"] = (time["dt_min"] or 1e-9 * time["end"]) * factor
     if time["dt_initial_s"] > time["dt_max_s"]:
-        raise SuffemInputError(f"time.dt_initial: must be <= time.dt_max ({time['dt_max']:g} {time['unit']})")
+        raise SuffemInputError(f"time.dt_initial: must be <= time.dt_max "
+                               f"({time['dt_max_s'] / factor:g} {time['unit']})")
+    if time["dt_min_s"] > time["dt_initial_s"]:
+        raise SuffemInputError(f"time.dt_min: must be <= time.dt_initial (got dt_min = {time['dt_min_s'] / factor:g} "
+                               f"{time['unit']}, dt_initial = {time['dt_initial_s'] / factor:g} {time['unit']}; "
+                               "the defaults are dt_initial = end / 1000, dt_min = 1e-9 end)")
     out = scene["output"]
     out["every_s"] = (out["every"] or time["end"] / 20.0) * factor
     out["directory"] = out["directory"] or f"output/{scene['name']}"
@@ -251,10 +271,11 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     for name, schedule in scene["schedules"].items():
         _check_schedule(name, schedule, time)
     flow = scene["flow"]
-    unknown = sorted(set(flow) - {"boundary"})
+    unknown = sorted(set(flow) - set(FLOW_SCHEMA) - {"boundary"})
     if unknown:
-        raise SuffemInputError(f"flow: unknown key(s) {unknown}; allowed: boundary")
-    scene["flow"] = {"boundary": _entries(flow.get("boundary", {}), FLOW_BC_SCHEMA, "flow.boundary")}
+        raise SuffemInputError(f"flow: unknown key(s) {unknown}; allowed: boundary, {', '.join(FLOW_SCHEMA)}")
+    scene["flow"] = {**validate({k: v for k, v in flow.items() if k != "boundary"}, FLOW_SCHEMA, "flow"),
+                     "boundary": _entries(flow.get("boundary", {}), FLOW_BC_SCHEMA, "flow.boundary")}
     if not scene["flow"]["boundary"]:
         raise SuffemInputError("flow.boundary: give at least one condition, e.g. [flow.boundary.top] kind = \"head\"")
     for group, bc in scene["flow"]["boundary"].items():

@@ -37,7 +37,7 @@ def test_overrides_and_their_errors():
 @pytest.mark.parametrize(
     "overrides, match",
     [
-        ({"physical.e0": -0.2}, r"physical\.e0: must be > 0"),
+        ({"physical.e0": -0.2}, r"physical\.e0: must be in \(0, 5\] \[-\] \(got -0.2\)"),
         ({"physical.fc0": 120}, r"physical\.fc0: must be in \[0, 1\)"),
         ({"erosion.p_ref": 0}, r"erosion\.p_ref: must be > 0"),
         ({"erosion.lambda": float("nan")}, r"erosion\.lambda: must be a finite number"),

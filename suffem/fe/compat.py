@@ -198,3 +198,29 @@ def cell_diameters(mesh, cells) -> np.ndarray:
         return dolfinx.mesh.h(mesh, tdim, cells)
     cpp_mesh = getattr(mesh, "_cpp_object", getattr(mesh, "_mesh", mesh))
     return dolfinx.cpp.mesh.h(cpp_mesh, tdim, cells)
+
+
+# ---- HDF5's own error printing
+def silence_hdf5_diagnostics() -> int:
+    """Stop the HDF5 libraries loaded in this process (the one DOLFINx writes XDMF with, found
+    by name among the loaded libraries: its soname differs between releases) from printing their
+    error stack to stderr: a full disk then ends in suffem's one line instead of 30 lines of
+    HDF5-DIAG. The error itself still reaches Python (DOLFINx raises). Returns how many
+    libraries were silenced."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as handle:
+            loaded = {line.split()[-1] for line in handle if "/libhdf5" in line and ".so" in line}
+    except OSError:
+        return 0
+    silenced = 0
+    for path in sorted(loaded):
+        try:
+            set_auto = ctypes.CDLL(path).H5Eset_auto2
+        except (OSError, AttributeError):  # the high-level or C++ library: no error stack of its own
+            continue
+        set_auto.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+        set_auto(0, None, None)  # H5E_DEFAULT (0): the default error stack, no printing function
+        silenced += 1
+    return silenced

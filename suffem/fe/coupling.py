@@ -44,16 +44,18 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..erosion import advance_mass_loss, make_erosion_law
-from ..errors import SuffemInputError
+from ..errors import SuffemComputationError, SuffemInputError
 from ..parameters import ParameterSet
 from ..strength import erosion_peak_ratio
 from . import compat
 from .domain import Domain
 from .flow import DarcyFlow, FlowBC, FluidProperties, UnconfinedSeepage
+from .anderson import AndersonMixing
 from .transport import FinesTransport
 
 
 AUTO_LU_CELLS = 5000  # MechanicsSetup(solver="auto"): direct solver below this many cells
+SPLITS = ("fixed-stress", "drained")  # CouplingOptions.split: how the flow step sees the skeleton
 
 
 @dataclass
@@ -76,7 +78,11 @@ class CouplingOptions:
     pressure_degree: int = 1
     stagger: bool = True  # mechanics on: iterate flow-erosion and mechanics to stagger_tol
     stagger_tol: float = 1e-6  # on the change of p'/max p', eta and the volumetric strain
-    max_stagger_iterations: int = 15
+    max_stagger_iterations: int = 25
+    # mechanics on: "fixed-stress" (the flow step carries (1/K_dr)(p - p_k)/dt, stable for every
+    # dt) or "drained" (the skeleton's last strain rate only: diverges for c_v dt/H^2 < ~0.4)
+    split: str = "fixed-stress"
+    stagger_acceleration: int = 5  # fixed stress: depth of the Anderson mixing of the pressure (0: none)
     unconfined: UnconfinedSeepage | None = None  # free surface: k_r(h_p), erosion where saturated
 
 
@@ -134,12 +140,13 @@ def _per_cell(field: str, value, n_cells: int) -> np.ndarray:
     return array.copy()
 
 
-class StepFailure(RuntimeError):
+class StepFailure(SuffemComputationError):
     """The time step could not be reduced further: reported, never a NaN."""
 
 
 class SoilFailure(RuntimeError):
-    """Erosion weakened the soil until eta reached M_p: no equilibrium at this stress."""
+    """Erosion weakened the soil until eta reached M_p: no equilibrium at this stress (an event
+    that ends the run, not an error)."""
 
 
 class SuffusionModel:
@@ -214,6 +221,8 @@ class SuffusionModel:
         self.volumetric_strain = np.zeros(self.n_local)
         self.volumetric_strain_committed = np.zeros(self.n_local)
         self.skeleton_source = dg0("skeleton_water_source", 0.0)  # -div v_s [1/s]
+        # the last accepted step's: the first flow solve of a step (or of its retry) starts from it
+        self.skeleton_source_committed = np.zeros(self.n_local)
 
         if opt.transport:
             self.transport = FinesTransport(
@@ -235,8 +244,13 @@ class SuffusionModel:
             phi_ref=phi_ref, gravity=phys.gravity if opt.gravity else 0.0, storage=opt.storage)
         if mechanics is not None:
             water_source = self.skeleton_source if water_source is None else water_source + self.skeleton_source
+        if opt.split not in SPLITS:
+            raise SuffemInputError(f"solver.split: {opt.split!r} unknown; allowed: {', '.join(SPLITS)}")
         self.flow = DarcyFlow(domain, fluid, self.phi, c, bcs, degree=opt.pressure_degree,
-                              source=water_source, solver=opt.flow_solver, unconfined=opt.unconfined)
+                              source=water_source, solver=opt.flow_solver, unconfined=opt.unconfined,
+                              # without the seepage force the skeleton does not feel p: nothing to split
+                              fixed_stress=(mechanics is not None and mechanics.seepage_force
+                                            and opt.split == "fixed-stress"))
         self.mechanics = None
         if mechanics is not None:
             from .mechanics import SkeletonMechanics
@@ -264,6 +278,10 @@ class SuffusionModel:
                 self.mechanics.equilibrate(mechanics.equilibrate_increments)
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
+        # a collective check called at every coupling pass that raises to abandon the step (a stop
+        # signal, suffem.lifecycle.StopSignals.check); the model goes back to the last accepted step
+        self.stop_check = None
+        self._why_not = ""  # why the last attempt did not converge (for a StepFailure)
         # compiled once: the Darcy flux and its magnitude at the cell midpoints
         self._flux_expr = compat.expression(self.flow.flux, self.Vq)
         self._speed_expr = compat.expression(ufl.sqrt(ufl.dot(self.flow.flux, self.flow.flux)), self.V0)
@@ -278,6 +296,8 @@ class SuffusionModel:
         self.fines_sourced = 0.0  # from a manufactured fines source, for the balance
         self.total_rejections = 0
         self.discharge = None  # water outflow per facet group of the last pressure solve
+        self.water_gain = 0.0  # its sources less its storage rate over the domain [m3/s (per m)]
+        self.discharge_scale = 0.0  # the largest discharge through a group so far [m3/s (per m)]
         self.m_e_committed = self.m_e.x.array.copy()
         self.fc_committed = self.fc.x.array.copy()
         self.initial_fines = self.fines_in_skeleton()
@@ -360,9 +380,19 @@ class SuffusionModel:
             row[f"discharge_{name}"] = value
         for name, value in self.outflow_by_group.items():
             row[f"fines_out_{name}"] = value
+        row["water_balance_error"] = self.water_balance_error()
         if self.mechanics is not None:
             row["settlement_m"], row["heave_m"] = self.vertical_movement()
         return row
+
+    def water_balance_error(self) -> float:
+        """(outflow through all groups - sources + storage rate) of the last pressure solve, over
+        the largest discharge of the run so far [-]: round-off without mechanics; with it the skeleton's -div v_s is a
+        source, and what remains is the fixed-stress term of the split, which vanishes with the
+        stagger residual."""
+        discharge = self.discharge or {}
+        scale = max([self.discharge_scale] + [abs(v) for v in discharge.values()])
+        return (sum(discharge.values()) - self.water_gain) / scale if scale > 0 else 0.0
 
     def vertical_movement(self) -> tuple[float, float]:
         """(largest downward, largest upward) displacement of the skeleton [m], each >= 0."""
@@ -418,7 +448,19 @@ class SuffusionModel:
         newton = iterations = linear = 0
         timers = {}
         stagger_residual = math.inf
+        # the fixed-stress iteration is a fixed-point map of the pressure from its second pass on
+        # (p -> the skeleton of p -> the flow with it); Anderson mixing of that map (Both et al.
+        # 2019) takes 4-6 passes where the plain one takes 11-30 (theory section 8)
+        mixer = None
+        if self.flow.p_iterate is not None and opt.stagger_acceleration > 0:
+            mixer = AndersonMixing(self.domain.comm, self.flow.V.dofmap.index_map.size_local,
+                                   opt.stagger_acceleration)
         for stagger in range(1, opt.max_stagger_iterations + 1):
+            if self.flow.p_iterate is not None:
+                # fixed stress: the flow step predicts the skeleton's volume change from its own
+                # pressure change at constant total stress, d eps_v = dp/K_dr (theory section 8)
+                self.flow.p_iterate.x.array[:] = self.flow.p.x.array
+                self.flow.fixed_stress_coefficient.x.array[:] = 1.0 / self.mechanics.cell_drained_bulk_modulus()
             # the step's report counts the coupling passes, Krylov iterations and time of every
             # stagger iteration, not of the last one only
             converged, passes, residual, krylov, seconds = self._attempt_flow(dt)
@@ -428,6 +470,8 @@ class SuffusionModel:
                 timers[name] = timers.get(name, 0.0) + value
             if not converged:
                 return converged, iterations, residual, linear, timers, stagger, stagger_residual, newton
+            if mixer is not None and stagger > 1:
+                self.flow.p.x.array[:] = mixer.update(self.flow.p_iterate.x.array, self.flow.p.x.array, 1.0)
             # e at the committed strain with this step's erosion, e = J_c/solids - 1: the return
             # mapping adds the step's own volumetric increment (Eq. 20). phi/(1-phi) holds J of the
             # previous stagger iterate, which counted that increment twice (hard-case suite, issue 6)
@@ -440,18 +484,39 @@ class SuffusionModel:
             newton += report.iterations
             if not report.converged:
                 self._check_soil_failure()
+                self._why_not = f"the skeleton found no equilibrium ({report.reason})"
                 return False, iterations, residual, linear, timers, stagger, stagger_residual, newton
             self._take_mechanics_state()
             self.skeleton_source.x.array[:] = -(self.volumetric_strain - self.volumetric_strain_committed) / dt
-            current = np.concatenate([self.p_eff / max(np.max(self.p_eff), 1.0), self.eta, self.volumetric_strain])
-            if previous is not None:
-                local = np.max(np.abs(current - previous), initial=0.0)
-                stagger_residual = self.domain.comm.allreduce(float(local), op=MPI.MAX)
-            previous = current
+            stagger_residual = self._stagger_change(previous)
+            previous = (self.p_eff.copy(), self.eta.copy(), self.volumetric_strain.copy())
             if not opt.stagger or stagger_residual < opt.stagger_tol:
                 break
         converged = (not opt.stagger) or stagger_residual < opt.stagger_tol
+        if not converged:
+            self._why_not = (f"the flow-mechanics iteration did not converge: change {stagger_residual:.1e} > "
+                             f"solver.stagger_tol after {stagger} iterations; raise solver.max_stagger_iterations, "
+                             f"or take longer steps (the split iterates slowly where c_v dt/h^2 < ~1e-4: clays, "
+                             f"fine meshes; theory section 8)")
         return converged, iterations, residual, linear, timers, stagger, stagger_residual, newton
+
+    def _stagger_change(self, previous) -> float:
+        """The change of the skeleton's state over the last stagger iteration [-] (inf for the
+        first): of p' relative to max p', of eta, and of the volumetric strain relative to the
+        step's own increment of it, max |eps_v - eps_v(t)|, since that increment over dt is
+        the water the skeleton expels: the water balance then closes to stagger_tol."""
+        owned = slice(0, self.n_owned)
+        increment = np.abs(self.volumetric_strain[owned] - self.volumetric_strain_committed[owned])
+        local = [np.max(self.p_eff[owned], initial=0.0), np.max(increment, initial=0.0), 0.0, 0.0, 0.0]
+        if previous is not None:
+            for k, (now, before) in enumerate(zip((self.p_eff, self.eta, self.volumetric_strain), previous)):
+                local[2 + k] = np.max(np.abs(now[owned] - before[owned]), initial=0.0)
+        highs = np.empty(5)
+        self.domain.comm.Allreduce(np.array(local), highs, op=MPI.MAX)
+        if previous is None:
+            return math.inf
+        p_scale, strain_scale = max(highs[0], 1.0), max(highs[1], 1e-12)
+        return float(max(highs[2] / p_scale, highs[3], highs[4] / strain_scale))
 
     def _check_soil_failure(self) -> None:
         """Raise SoilFailure when some cell's stress ratio has reached its peak ratio M_p."""
@@ -470,10 +535,15 @@ class SuffusionModel:
         residual = math.inf
         timers = {"flow": 0.0, "erosion": 0.0, "transport": 0.0}
         for iteration in range(1, opt.max_coupling_iterations + 1):
+            if self.stop_check is not None:
+                self.stop_check()
             tic = time.perf_counter()
             linear += self.flow.solve()
             # the water balance of this solve, before erosion and transport move its coefficients
             self.discharge = self.flow.boundary_discharge()
+            self.water_gain = self.flow.volume_source_rate()
+            # once the flow has stopped the balance is round-off: it is relative to the run's largest
+            self.discharge_scale = max([self.discharge_scale] + [abs(v) for v in self.discharge.values()])
             self.q_cell.interpolate(self._flux_expr)
             self.speed.interpolate(self._speed_expr)
             timers["flow"] += time.perf_counter() - tic
@@ -498,6 +568,9 @@ class SuffusionModel:
             if residual < opt.coupling_tol:
                 break
         converged = (not opt.iterate) or residual < opt.coupling_tol
+        if not converged:
+            self._why_not = (f"coupling did not converge: the flow-erosion-transport change {residual:.1e} > "
+                             f"solver.coupling_tol after {iteration} passes")
         # reported in both modes: the pressure equation's residual with the end-of-step phi, c
         return converged, iteration, self.flow.relative_residual(), linear, timers
 
@@ -535,13 +608,13 @@ class SuffusionModel:
         self.pore_volume.x.array[:] = self.pore_volume_old.x.array
         self.fc.x.array[:] = self.fc_committed
         self.m_e.x.array[:] = self.m_e_committed
-        self.flow.p.x.array[:] = self.flow.p_old.x.array
+        self.flow.restore()
         if self.transport is not None:
             self.transport.c.x.array[:] = self.transport.c_old.x.array
         if self.mechanics is not None:
             self.mechanics.restore()
             self._take_mechanics_state()
-            self.skeleton_source.x.array[:] = 0.0
+            self.skeleton_source.x.array[:] = self.skeleton_source_committed
 
     def step(self, dt_limit: float = math.inf) -> StepReport:
         """Advance by one accepted step of at most ``dt_limit``; rejections halve dt."""
@@ -558,7 +631,7 @@ class SuffusionModel:
             rejections += 1
             dt *= 0.5
             if dt < opt.dt_min:
-                why = "coupling did not converge" if not converged else (
+                why = self._why_not if not converged else (
                     f"a bound was crossed: 0 <= c <= 1, phi < 1, fc >= 0 within bound_tolerance = "
                     f"{opt.bound_tolerance:g}" + ("; SUPG undershoots at a clean inflow, raise "
                                                   "bound_tolerance (e.g. 1e-2) or use the upwind scheme"
@@ -580,6 +653,7 @@ class SuffusionModel:
         if self.mechanics is not None:
             self.mechanics.commit()
             self.volumetric_strain_committed = self.volumetric_strain.copy()
+            self.skeleton_source_committed = self.skeleton_source.x.array.copy()
         self.flow.commit()
         if self.transport is not None:
             self.transport.commit()
@@ -614,10 +688,74 @@ class SuffusionModel:
                     self._restore()
                     self.failure = {"time": self.t, "reason": str(err)}
                     break
+                except BaseException as err:
+                    # raised on every rank alike (a stop signal, a solver failure): back to the
+                    # last accepted step, which a checkpoint may then keep
+                    if getattr(err, "collective", False):
+                        self._restore()
+                    raise
                 reports.append(report)
                 if on_step is not None:
                     on_step(self, report)
         return reports
+
+    # ------------------------------------------------------------ checkpoints
+    def checkpoint_layouts(self) -> dict:
+        """{layout name: Layout} of the model's fields (suffem.fe.checkpoint)."""
+        from .checkpoint import space_layout
+
+        layouts = {"cells": space_layout(self.V0), "pressure": space_layout(self.flow.V)}
+        if self.transport is not None:
+            layouts["concentration"] = space_layout(self.transport.V)
+        if self.mechanics is not None:
+            layouts.update(self.mechanics.checkpoint_layouts())
+        return layouts
+
+    def checkpoint_state(self) -> tuple[dict, dict]:
+        """(scalars, fields) of the last accepted step: what a restart needs to go on as if it
+        had not stopped. Called between steps (the current fields are the committed ones)."""
+        scalars = {"t": self.t, "dt": self.dt, "outflow_cumulative": self.outflow_cumulative,
+                   "outflow_by_group": self.outflow_by_group, "inflow_cumulative": self.inflow_cumulative,
+                   "fines_sourced": self.fines_sourced, "total_rejections": self.total_rejections,
+                   "discharge": self.discharge, "water_gain": self.water_gain,
+                   "discharge_scale": self.discharge_scale, "failure": self.failure}
+        cells = {"phi": self.phi, "pore_volume": self.pore_volume, "fc": self.fc, "m_e": self.m_e,
+                 "n_hat": self.n_hat, "darcy_speed": self.speed, "skeleton_source": self.skeleton_source}
+        fields = {name: ("cells", f.x.array) for name, f in cells.items()}
+        fields["q_w"] = ("cells", self.q_cell.x.array.reshape(-1, self.domain.gdim))
+        fields["volumetric_strain"] = ("cells", self.volumetric_strain_committed)
+        for part in (self.flow, self.transport, self.mechanics):
+            if part is not None:
+                more = part.checkpoint_fields()
+                assert not set(more) & set(fields), f"checkpoint field names taken twice: {set(more) & set(fields)}"
+                fields.update(more)
+        return scalars, fields
+
+    def load_checkpoint_state(self, scalars: dict, fields: dict) -> None:
+        """Continue from ``checkpoint_state``'s (scalars, fields), read on this mesh."""
+        for name, f in (("phi", self.phi), ("phi", self.phi_old), ("pore_volume", self.pore_volume),
+                        ("pore_volume", self.pore_volume_old), ("fc", self.fc), ("m_e", self.m_e),
+                        ("n_hat", self.n_hat), ("darcy_speed", self.speed), ("skeleton_source", self.skeleton_source)):
+            f.x.array[:] = fields[name]
+        self.q_cell.x.array[:] = np.ravel(fields["q_w"])
+        self.volumetric_strain = np.array(fields["volumetric_strain"])
+        self.volumetric_strain_committed = self.volumetric_strain.copy()
+        self.skeleton_source_committed = self.skeleton_source.x.array.copy()
+        self.m_e_committed, self.fc_committed = self.m_e.x.array.copy(), self.fc.x.array.copy()
+        self.flow.load_checkpoint_fields(fields)
+        if self.transport is not None:
+            self.transport.load_checkpoint_fields(fields)
+        if self.mechanics is not None:
+            self.mechanics.load_checkpoint_fields(fields)
+            self._take_mechanics_state()
+        self.t, self.dt = float(scalars["t"]), float(scalars["dt"])
+        self.outflow_cumulative = float(scalars["outflow_cumulative"])
+        self.outflow_by_group = {k: float(v) for k, v in scalars["outflow_by_group"].items()}
+        self.inflow_cumulative, self.fines_sourced = float(scalars["inflow_cumulative"]), float(scalars["fines_sourced"])
+        self.total_rejections = int(scalars["total_rejections"])
+        self.discharge = None if scalars["discharge"] is None else {k: float(v) for k, v in scalars["discharge"].items()}
+        self.water_gain, self.discharge_scale = float(scalars["water_gain"]), float(scalars["discharge_scale"])
+        self.failure = scalars["failure"]
 
     # ------------------------------------------------------------ derived fields
     def hydraulic_conductivity(self):

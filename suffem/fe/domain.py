@@ -175,29 +175,46 @@ def cube(length: float, n: int, comm=MPI.COMM_WORLD) -> Domain:
 
 
 def from_gmsh_file(path: str, comm=MPI.COMM_WORLD, gdim: int | None = None) -> Domain:
-    """A Domain from a .msh file with named physical groups (names read on rank 0)."""
+    """A Domain from a .msh file with named physical groups (read on rank 0, then distributed).
+
+    Groups of the mesh's dimension are zones, of one dimension less boundaries; a group without
+    a name is known by its number. A file gmsh cannot read, or without groups of both kinds, is
+    refused with a SuffemInputError on every rank."""
+    info = _msh_groups(path) if comm.rank == 0 else None
+    info = comm.bcast(info, root=0)
+    if isinstance(info, str):
+        raise SuffemInputError(info)
+    top, names = info
+    mesh, cell_tags, facet_tags = compat.read_msh(path, comm, 0, gdim=gdim or top)
+    return Domain(mesh, facet_tags, names.get(top - 1, {}), cell_tags, names.get(top, {}))
+
+
+def _msh_groups(path) -> tuple | str:
+    """(dimension, {dim: {name: tag}}) of a .msh file's physical groups, or what is wrong with it."""
     import gmsh
 
-    names = {}
-    if comm.rank == 0:
-        gmsh.initialize()
+    from ..geometry import open_msh
+
+    gmsh.initialize()
+    try:
         gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.open(str(path))
-        dims = [d for d, _ in gmsh.model.getPhysicalGroups()]
-        top = max(dims) if dims else 0
-        names = {
-            d: {gmsh.model.getPhysicalName(d, t): t for dd, t in gmsh.model.getPhysicalGroups() if dd == d}
-            for d in set(dims)
-        }
-        names = {"top": top, **{str(k): v for k, v in names.items()}}
+        try:
+            open_msh(gmsh, path)
+        except SuffemInputError as err:
+            return str(err)
+        groups = gmsh.model.getPhysicalGroups()
+        dimension = gmsh.model.getDimension()
+        names = {}
+        for d, tag in groups:
+            names.setdefault(d, {})[gmsh.model.getPhysicalName(d, tag) or str(tag)] = tag
+    finally:
         gmsh.finalize()
-    names = comm.bcast(names, root=0)
+    top = max(names, default=0)
     if not names:
-        raise SuffemInputError(f"mesh {path}: no physical groups; name the zones and boundaries in gmsh")
-    top = names.pop("top")
-    mesh, cell_tags, facet_tags = compat.read_msh(path, comm, 0, gdim=gdim or top)
-    facet_names = names.get(str(top - 1), {})
-    cell_names = names.get(str(top), {})
-    if not facet_names:
-        raise SuffemInputError(f"mesh {path}: no physical groups on the boundary (dimension {top - 1})")
-    return Domain(mesh, facet_tags, facet_names, cell_tags, cell_names)
+        return f"mesh {path}: no physical groups; name the zones and boundaries in gmsh (Physical Surface, Curve...)"
+    if top < dimension:
+        return (f"mesh {path}: a {dimension}D mesh whose physical groups are all of dimension {top} or less; "
+                f"name its {'volumes' if dimension == 3 else 'surfaces'} too (one Physical group, even for a single zone)")
+    if not names.get(top - 1):
+        return f"mesh {path}: no physical groups on the boundary (dimension {top - 1}); name the boundaries in gmsh"
+    return top, names

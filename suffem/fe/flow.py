@@ -134,7 +134,10 @@ class DarcyFlow:
 
     def __init__(self, domain: Domain, fluid: FluidProperties, phi, c, bcs: list[FlowBC],
                  degree: int = 1, source=None, solver: str = "auto", rtol: float = 1e-12,
-                 unconfined: UnconfinedSeepage | None = None):
+                 unconfined: UnconfinedSeepage | None = None, fixed_stress: bool = False):
+        """fixed_stress: add the fixed-stress term beta/dt (p - p_iterate) of the flow-mechanics
+        split (``fixed_stress_coefficient`` beta = b^2/K_dr per cell [1/Pa] and ``p_iterate``, the
+        last iterate's pressure, are set by the coupling; theory section 8)."""
         if int(degree) != degree or degree < 1:
             raise SuffemInputError(f"flow.pressure_degree: must be an integer >= 1 (got {degree!r})")
         seen = set()
@@ -204,11 +207,19 @@ class DarcyFlow:
         if fluid.storage > 0.0:
             a += fluid.storage / self.dt * u * v * dx
             L += fluid.storage / self.dt * self.p_old * v * dx
+        self.fixed_stress_coefficient = self.p_iterate = None
+        if fixed_stress:
+            self.fixed_stress_coefficient = dolfinx.fem.Function(self.V0, name="fixed_stress_coefficient")
+            self.p_iterate = dolfinx.fem.Function(self.V)
+            a += self.fixed_stress_coefficient / self.dt * u * v * dx
+            L += self.fixed_stress_coefficient / self.dt * self.p_iterate * v * dx
         self.source = source
         if source is not None:
             L += source * v * dx
         self.boundary_constants = {}  # inflow [m/s] of a flux group, pressure behind a leaking one [Pa]
-        leakage = 0  # the Robin terms C/(rho_f g) (p - p_in) v ds of the leaking groups
+        # the boundary terms of the whole equation's residual: the Robin terms C/(rho_f g) (p - p_in)
+        # v ds of the leaking groups and the inflow -q_in v ds of the flux groups
+        boundary_terms = 0
         for bc in bcs:
             if bc.kind in ("flux", "leakage"):
                 const = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
@@ -216,23 +227,34 @@ class DarcyFlow:
                 ds_group = ds(domain.facet_id(bc.boundary))
             if bc.kind == "flux":
                 L += const * v * ds_group
+                boundary_terms -= const * v * ds_group
             elif bc.kind == "leakage":
                 # the head difference across the lining is (p - p_in)/(rho_f g) at any elevation
                 transfer = PETSc.ScalarType(bc.conductance / (fluid.rho_f * self.head_gravity))
                 a += transfer * u * v * ds_group
                 L += transfer * const * v * ds_group
-                leakage += transfer * (self.p - const) * v * ds_group
+                boundary_terms += transfer * (self.p - const) * v * ds_group
         self.a, self.L = dolfinx.fem.form(a), dolfinx.fem.form(L)
         # the residual form R(p; v) of the interior: its value at boundary dofs is the discharge
-        # through them (through a leaking group that is the Robin flux, as R + leakage = 0 there)
+        # through them (through a leaking or a flux group, what the boundary terms hold: R + them = 0)
         residual = ufl.inner(self.mobility * (ufl.grad(self.p) - self.rho_bar * self.g_vec), ufl.grad(v)) * dx
+        # what the water's volume gains per unit time in the domain: the sources (the skeleton's
+        # -div v_s with mechanics) less the storage; the discharge through all groups equals it,
+        # but for the fixed-stress term, which vanishes as the split converges (water_balance)
+        gain = 0
         if fluid.storage > 0.0:
             residual += fluid.storage / self.dt * (self.p - self.p_old) * v * dx
+            gain -= fluid.storage / self.dt * (self.p - self.p_old) * dx
+        if fixed_stress:
+            residual += self.fixed_stress_coefficient / self.dt * (self.p - self.p_iterate) * v * dx
         if source is not None:
             residual -= source * v * dx
+            gain += source * dx
         self.residual = dolfinx.fem.form(residual)
+        self._volume_gain = None if isinstance(gain, int) else dolfinx.fem.form(gain)
         # the whole equation's residual, zero at every free dof of a converged solution
-        self._equation_residual = self.residual if leakage == 0 else dolfinx.fem.form(residual + leakage)
+        self._equation_residual = (self.residual if isinstance(boundary_terms, int)
+                                   else dolfinx.fem.form(residual + boundary_terms))
         self._fixed_dofs = []  # local dofs with a prescribed pressure, per condition
         self._dirichlet = self._build_dirichlet()
         self._time, self._seepage_start = 0.0, True
@@ -243,6 +265,7 @@ class DarcyFlow:
         self.ksp = self._make_solver(solver, rtol)
         self._indicators = self._boundary_indicators()
         self.timings = {"assemble": 0.0, "solve": 0.0}  # accumulated wall time [s]
+        self.commit()  # the initial state is the first committed one
 
     # ------------------------------------------------------------ set-up
     def _build_dirichlet(self):
@@ -311,6 +334,8 @@ class DarcyFlow:
             dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
             solver = "lu" if self.domain.tdim == 2 and dofs <= AUTO_LU_DOFS_2D else "amg"
         self.solver = solver
+        self._right_scaling = self.b.duplicate()  # the column scaling of each solve (_solve_linear)
+        self._residual_work = self.b.duplicate()  # the scaled residual b - A y (_solve_linear)
         ksp = PETSc.KSP().create(self.domain.comm)
         ksp.setOperators(self.A)
         pc = ksp.getPC()
@@ -464,7 +489,9 @@ class DarcyFlow:
         The system is scaled symmetrically by its diagonal, D A D y = D b with D = |diag A|^-1/2,
         x = D y: the entries scale with the mobility k/(nu rho) (about 1e-14 in a clay core of
         K = 1e-10 m/s, 1e-4 in gravel), and the pivot and convergence tests of LU and AMG are
-        absolute (theory section 7, "Scaling of the pressure system")."""
+        absolute (theory section 7, "Scaling of the pressure system"). The rows of prescribed
+        dofs are scaled like the largest free row, and CG is continued while the free rows'
+        residual is large against the discharge (tests/fe/test_field_range.py)."""
         bcs = [bc for _, _, bc, _ in self._dirichlet]
         tic = time.perf_counter()
         self.A.zeroEntries()
@@ -476,31 +503,132 @@ class DarcyFlow:
         dolfinx.fem.petsc.apply_lifting(self.b, [self.a], bcs=[bcs])
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         dolfinx.fem.petsc.set_bc(self.b, bcs)
-        d = self._scaling
+        d, right = self._scaling, self._right_scaling
         self.A.getDiagonal(d)
-        d.abs()
-        d.sqrtabs()
-        d.reciprocal()
-        self.A.diagonalScale(d, d)
+        diagonal = np.abs(d.getArray(readonly=True))
+        # A prescribed dof's row holds 1 (DOLFINx) whatever the mobility. Scaled like a free row
+        # its unknown and right-hand side would stay p itself, up to 1e8 times the free rows'
+        # (at K = 1e-13 m/s), and CG's test, relative to the whole right-hand side, stopped with
+        # the discharge 3e-4 off. Those rows take the largest free diagonal s instead: the factor
+        # sqrt(s) on the left and 1/sqrt(s) on the right (their columns are empty, so the scaled
+        # matrix stays symmetric with a unit diagonal).
+        n = diagonal.size
+        fixed = np.zeros(n, dtype=bool)
+        for dofs in self._fixed_dofs:
+            fixed[dofs[dofs < n]] = True
+        s = self.domain.comm.allreduce(float(np.max(diagonal[~fixed], initial=0.0)), op=_mpi_max())
+        s = s if 0.0 < s < np.inf else 1.0
+        left = 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0))
+        scale_right = left.copy()
+        left[fixed], scale_right[fixed] = np.sqrt(s), 1.0 / np.sqrt(s)
+        d.setArray(left)
+        right.setArray(scale_right)
+        self.A.diagonalScale(d, right)
         self.b.pointwiseMult(self.b, d)
         self.ksp.setOperators(self.A)
-        toc = time.perf_counter()
-        self.ksp.solve(self.b, self._scaled_solution)
-        self.timings["assemble"] += toc - tic
-        self.timings["solve"] += time.perf_counter() - toc
-        reason = self.ksp.getConvergedReason()
-        if reason < 0:
-            raise SolverFailure(f"pressure solve did not converge (PETSc reason {reason}, "
-                                f"{self.ksp.getIterationNumber()} iterations, solver {self.solver!r}); "
-                                f"try [solver] flow_solver = \"{'amg' if self.solver == 'lu' else 'lu'}\"")
+        self.timings["assemble"] += time.perf_counter() - tic
         x = compat.petsc_vector(self.p)
-        x.pointwiseMult(self._scaled_solution, d)
-        self.p.x.scatter_forward()
-        return self.ksp.getIterationNumber()
+        # CG stops on a norm of the whole system, which the most permeable zone dominates: in
+        # series with a zone C times less permeable the discharge was off by up to rtol C
+        # (10 % in a 3D column with C = 1e12). While the residual of the free rows (unscaled,
+        # summed in absolute value) is above 100 rtol of the flow through the boundary, CG goes
+        # on from where it stopped with rtol 100 times smaller, down to 1e-16: what is left is
+        # the round-off floor, about 1e-16 C relative, for LU and CG alike.
+        rtol, atol, divtol, max_it = self.ksp.getTolerances()
+        tighter, iterations, kept = rtol, 0, None
+        try:
+            while True:
+                toc = time.perf_counter()
+                self.ksp.solve(self.b, self._scaled_solution)
+                self.timings["solve"] += time.perf_counter() - toc
+                iterations += self.ksp.getIterationNumber()
+                reason = self.ksp.getConvergedReason()
+                if reason < 0 and kept is not None:  # a refinement failed: keep the last solution
+                    kept.copy(self._scaled_solution)
+                elif reason < 0:
+                    raise SolverFailure(
+                        f"pressure solve did not converge (PETSc reason {reason}, {self.ksp.getIterationNumber()} "
+                        f"iterations, solver {self.solver!r}); try [solver] flow_solver = "
+                        f"\"{'amg' if self.solver == 'lu' else 'lu'}\"")
+                x.pointwiseMult(self._scaled_solution, right)
+                dolfinx.fem.petsc.set_bc(x, bcs)  # the prescribed values exactly, not to a rounding
+                self.p.x.scatter_forward()
+                if self.solver == "lu" or reason < 0 or tighter <= 1e-16:
+                    break
+                work = self._residual_work
+                self.A.mult(self._scaled_solution, work)
+                work.aypx(-1.0, self.b)  # b - A y of the scaled system; row i unscaled: over left_i
+                residual = work.getArray(readonly=True)[~fixed] / left[~fixed]
+                pressure = x.getArray(readonly=True)
+                # (1) the sum of |residual| against the net flow through the groups, not the nodal
+                # fluxes: a circulation near a reservoir face (nodal fluxes 3e4 times the inflow in
+                # the dam scene with 1 m/s shells) hid an imbalance of 5e-8; (2) the pressure
+                # correction a Jacobi step would make, residual / diagonal, against the range of
+                # p: the rows of a tight zone beside a permeable one are 1e-12 of the norm's
+                # scale, and its pressure was 1e-8 off (2 ranks)
+                free = self.domain.comm.allreduce(float(np.sum(np.abs(residual))), op=_mpi_sum())
+                local = np.array([np.max(np.abs(residual) / np.maximum(diagonal[~fixed], 1e-300), initial=0.0),
+                                  np.max(pressure, initial=-np.inf), -np.min(pressure, initial=np.inf)])
+                highs = np.empty(3)
+                self.domain.comm.Allreduce(local, highs, op=_mpi_max())
+                correction, p_range = highs[0], highs[1] + highs[2]
+                discharge = np.array(list(self.boundary_discharge().values()))
+                through = max(np.sum(discharge[discharge > 0.0]), -np.sum(discharge[discharge < 0.0]))
+                if not (free > 1e2 * rtol * through or correction > 1e2 * rtol * p_range):
+                    break
+                tighter = max(1e-2 * tighter, 1e-16)
+                kept = self._scaled_solution.copy() if kept is None else kept
+                self._scaled_solution.copy(kept)
+                self.ksp.setTolerances(rtol=tighter, atol=atol, divtol=divtol, max_it=max_it)
+                self.ksp.setInitialGuessNonzero(True)
+        finally:
+            if tighter != rtol:
+                self.ksp.setTolerances(rtol=rtol, atol=atol, divtol=divtol, max_it=max_it)
+                self.ksp.setInitialGuessNonzero(False)
+            if kept is not None:
+                kept.destroy()
+        return iterations
 
     def commit(self) -> None:
-        """Accept the step: the current pressure becomes the old one (storage term)."""
+        """Accept the step: the current pressure becomes the old one (storage term), and the
+        relative permeability and the seepage faces' active sets are kept, to start the next
+        step from and to go back to (``restore``)."""
         self.p_old.x.array[:] = self.p.x.array
+        self._committed_k_r = None if self.unconfined is None else self.k_r.x.array.copy()
+        self._committed_active = {k: self._fixed_dofs[k].copy() for k in self._seepage_conditions()}
+
+    def restore(self) -> None:
+        """Back to the last committed state: a rejected or abandoned step leaves no trace."""
+        self.p.x.array[:] = self.p_old.x.array
+        if self._committed_k_r is not None:
+            self.k_r.x.array[:] = self._committed_k_r
+        for k, active in self._committed_active.items():
+            self._set_active(k, active)
+
+    def _seepage_conditions(self) -> list[int]:
+        return [k for k, entry in enumerate(self._dirichlet) if entry[0].kind == "seepage"]
+
+    def checkpoint_fields(self) -> dict:
+        """The committed state {name: (layout, values)} for suffem.fe.checkpoint: the pressure,
+        k_r on a free surface, and per seepage face its held dofs (1) above the tail water."""
+        fields = {"p_w": ("pressure", self.p_old.x.array)}
+        if self.unconfined is not None:
+            fields["k_r"] = ("cells", self._committed_k_r)
+        for k, active in self._committed_active.items():
+            held = np.zeros(self.p.x.array.size)
+            held[active] = 1.0
+            fields[f"seepage_held_{k}"] = ("pressure", held)
+        return fields
+
+    def load_checkpoint_fields(self, fields: dict) -> None:
+        """Set the state written by ``checkpoint_fields`` (then commit it)."""
+        self.p.x.array[:] = fields["p_w"]
+        if self.unconfined is not None:
+            self.k_r.x.array[:] = fields["k_r"]
+        for k in self._seepage_conditions():
+            self._set_active(k, np.nonzero(fields[f"seepage_held_{k}"] > 0.5)[0].astype(np.int32))
+        self._seepage_start = False
+        self.commit()
 
     def boundary_discharge(self) -> dict[str, float]:
         """Water outflow [m3/s per unit thickness in 2D] through each facet group.
@@ -515,6 +643,15 @@ class DarcyFlow:
         out = {name: -vec.dot(compat.petsc_vector(ind)) for name, ind in self._indicators.items()}
         vec.destroy()
         return out
+
+    def volume_source_rate(self) -> float:
+        """The sources less the storage rate over the domain [m3/s (per m in 2D)], with the
+        current pressure: what the discharges through all groups add up to (collective)."""
+        if self._volume_gain is None:
+            return 0.0
+        from mpi4py import MPI
+
+        return self.domain.comm.allreduce(dolfinx.fem.assemble_scalar(self._volume_gain), op=MPI.SUM)
 
     def relative_residual(self) -> float:
         """Residual of the pressure equation at the free dofs with the current coefficients,

@@ -349,8 +349,11 @@ class SkeletonMechanics:
         # the void ratio the committed elastic strain belongs to, and the strain the softer
         # skeleton takes at constant stress when erosion raises e (Eq. 19's -p'/K^2 dK term)
         self._e_reference = self._state.e.copy()
+        self._fc_reference = self._state.fc.copy()  # and its fines content: restore() goes back to both
         self._eps_softening = None
         self._trial = None  # (state, strain, info) of the last converged solve, until commit
+        # per cell: K_dr of the last converged solve's tangent [Pa], and of the committed one's
+        self._drained_bulk = self._drained_bulk_committed = None
         self.last_info = None  # ReturnInfo of the last return mapping
         self._scatter(self._state.sigma, None)
 
@@ -832,6 +835,7 @@ class SkeletonMechanics:
                 break
             if residuals[-1] <= self.rtol and bcs_met:
                 self._trial = (state, self._eps_trial, info)
+                self._drained_bulk = self._tangent_bulk_modulus(tangent)
                 report = NewtonReport(True, iterations, residuals, reason="converged")
                 break
             if iterations >= self.max_iterations:
@@ -1013,10 +1017,45 @@ class SkeletonMechanics:
                                "(or e and fc changed since)")
         state, eps, _ = self._trial
         self._state, self._eps_committed = state, eps
-        self._e_reference = state.e.copy()
+        self._e_reference, self._fc_reference = state.e.copy(), state.fc.copy()
+        self._drained_bulk_committed = self._drained_bulk
         self._eps_softening = None
         self._u_committed = self.u.x.array.copy()
         self._trial = None
+
+    def checkpoint_layouts(self) -> dict:
+        """The layouts of the mechanics' fields for suffem.fe.checkpoint: the displacement's nodes
+        and the quadrature points."""
+        from .checkpoint import Layout, space_layout
+
+        return {"displacement": space_layout(self.V),
+                "points": Layout(self.point_coordinates(), self.n_owned_points)}
+
+    def checkpoint_fields(self) -> dict:
+        """The committed state {name: (layout, values)}: the displacement and, at every
+        quadrature point, the stress, the internal variables and the total strain."""
+        from .checkpoint import blocked
+
+        state = self._state
+        return {"u": ("displacement", blocked(self._u_committed, self.V)), "stress": ("points", state.sigma),
+                "plastic_shear_strain": ("points", state.eps_dp), "void_ratio": ("points", state.e),
+                "fines_content": ("points", state.fc), "plastic_strain": ("points", state.eps_p),
+                "strain": ("points", self._eps_committed),
+                "drained_bulk_modulus": ("cells", self.cell_drained_bulk_modulus())}
+
+    def load_checkpoint_fields(self, fields: dict) -> None:
+        """Set the committed state written by ``checkpoint_fields``."""
+        self._state = MaterialState(sigma=fields["stress"], eps_dp=fields["plastic_shear_strain"],
+                                    e=fields["void_ratio"], fc=fields["fines_content"], eps_p=fields["plastic_strain"])
+        self._eps_committed = np.array(fields["strain"])
+        self._e_reference, self._fc_reference = self._state.e.copy(), self._state.fc.copy()
+        self._eps_softening = None
+        self.u.x.array[:] = np.ravel(fields["u"])
+        self._u_committed = self.u.x.array.copy()
+        self._trial = None
+        self._corrections, self._previous_corrections = [], []
+        self._drained_bulk = self._drained_bulk_committed = np.array(fields["drained_bulk_modulus"])
+        self._scatter(self._state.sigma, None)
 
     def equilibrate(self, increments: int = 1, min_share: float = 1.0 / 256) -> list:
         """A nil step: bring the initial stress into equilibrium with the current loads, then
@@ -1055,7 +1094,7 @@ class SkeletonMechanics:
                     f"released); the ground fails under its own weight, or the supports let it move freely")
         self._misfit_share = 0.0
         self._state = self._state._replace(e=e_initial)
-        self._e_reference = e_initial.copy()
+        self._e_reference, self._fc_reference = e_initial.copy(), self._state.fc.copy()
         self._eps_committed = np.zeros_like(self._eps_committed)
         self.u.x.array[:] = 0.0
         self._u_committed = self.u.x.array.copy()
@@ -1071,8 +1110,12 @@ class SkeletonMechanics:
         return f" e.g. at ({', '.join(f'{v:.3g}' for v in found[0])}) m" if found else ""
 
     def restore(self) -> None:
-        """Reject the last solve: back to the committed displacement and stress."""
+        """Reject the last solve: back to the committed displacement, stress, void ratio and
+        fines content (set_void_ratio_and_fines changed the last two for the step)."""
         self._trial = None
+        self._state = self._state._replace(e=self._e_reference.copy(), fc=self._fc_reference.copy())
+        self._drained_bulk = self._drained_bulk_committed
+        self._eps_softening = None
         self.u.x.array[:] = self._u_committed
         self._scatter(self._state.sigma, None)
 
@@ -1114,6 +1157,28 @@ class SkeletonMechanics:
         solve, else the committed one; DG0 order [-]."""
         eps = self._cell_mean(self._latest()[1])
         return self._to_dg0(eps[:, 0] + eps[:, 1] + eps[:, 2])
+
+    def cell_drained_bulk_modulus(self) -> np.ndarray:
+        """The drained bulk modulus K_dr per cell [Pa], DG0 order, for the fixed-stress split of
+        the coupling (theory section 8, "The flow-mechanics split"): the volumetric part of the
+        consistent tangent of the last converged solve in the mesh's d dimensions,
+        (1/d^2) sum_{i,j<d} D_ij (K + 2G (1/d - 1/3) for an elastic point: K in 3D, K + G/3 in
+        plane strain), cell mean; before any solve the elastic one of the committed state. A
+        softening point's tangent may vanish: floored at 1e-3 of the elastic value."""
+        if self._drained_bulk is not None:
+            return self._drained_bulk
+        return self._to_dg0(self._cell_mean(self._elastic_drained_bulk()))
+
+    def _elastic_drained_bulk(self) -> np.ndarray:
+        """K + 2G (1/d - 1/3) at the points, of the committed state [Pa]."""
+        K, G, *_ = self._by_zone(lambda par, state: step_moduli(state, par), self._state)
+        return K + 2.0 * G * (1.0 / self.gdim - 1.0 / 3.0)
+
+    def _tangent_bulk_modulus(self, tangent) -> np.ndarray:
+        """Per cell (DG0 order) the volumetric part of a consistent tangent (N, 6, 6) [Pa]."""
+        d = self.gdim
+        points = np.maximum(tangent[:, :d, :d].sum(axis=(1, 2)) / d**2, 1e-3 * self._elastic_drained_bulk())
+        return self._to_dg0(self._cell_mean(points))
 
     def cell_void_ratio(self) -> np.ndarray:
         """Cell mean of the void ratio of the last converged solve, else the committed one; DG0 order [-]."""

@@ -4,10 +4,18 @@ The XDMF file holds p_w and head (P1), q_w, phi, fc, m_e, K (DG0, cell data)
 and c; with a free surface k_r; with mechanics the displacement (P1), p' and q
 (DG0). The CSV has a row per accepted step with the fines and water balances.
 Files are written collectively (XDMF) or by rank 0 only (CSV).
+
+Both are written as the run goes, so that a run killed at any moment (even by SIGKILL) leaves
+them readable up to the last step: a CSV row is flushed as soon as it is computed, and the XDMF
+file (with its HDF5 file) is opened for each frame and closed after it, so it is closed between
+frames (theory section 10, "A run's record"). A restart continues both from a checkpoint's time:
+``resume_integrals_csv`` and ``trim_xdmf`` drop what a killed run wrote after it.
 """
 from __future__ import annotations
 
 import csv
+import math
+import os
 from pathlib import Path
 
 import dolfinx
@@ -18,17 +26,20 @@ from . import compat
 
 
 class XdmfSeries:
-    """Writes the model's fields at chosen times to ``path`` (.xdmf with its .h5)."""
+    """Writes the model's fields at chosen times to ``path`` (.xdmf with its .h5).
 
-    def __init__(self, model, path):
+    ``append=True`` continues an existing file of the same mesh (a restart; see ``trim_xdmf``)."""
+
+    def __init__(self, model, path, append: bool = False):
         self.model = model
         self.path = Path(path)
-        if model.domain.comm.rank == 0:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        model.domain.comm.barrier()
         mesh = model.domain.mesh
-        self.file = dolfinx.io.XDMFFile(mesh.comm, str(self.path), "w")
-        self.file.write_mesh(mesh)
+        if not append:
+            if mesh.comm.rank == 0:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            mesh.comm.barrier()
+            with dolfinx.io.XDMFFile(mesh.comm, str(self.path), "w") as file:
+                file.write_mesh(mesh)
         flow = model.flow
         self.head = dolfinx.fem.Function(flow.V, name="head")
         self._head_expr = compat.expression(flow.head(), flow.V)
@@ -49,27 +60,78 @@ class XdmfSeries:
             self.fields += [self.displacement, self.p_eff, self.q_dev]
 
     def write(self, t: float) -> None:
+        """Append the fields at time t [s]; the file is closed again when this returns."""
         self.head.interpolate(self._head_expr)
         self.conductivity.interpolate(self._conductivity_expr)
         if self.displacement is not None:
             self.displacement.interpolate(self.model.mechanics.u)
             self.p_eff.x.array[:], self.q_dev.x.array[:] = self.model.mechanics.cell_invariants()
-        for f in self.fields:
-            self.file.write_function(f, t)
+        with dolfinx.io.XDMFFile(self.model.domain.mesh.comm, str(self.path), "a") as file:
+            for f in self.fields:
+                file.write_function(f, t)
 
     def close(self) -> None:
-        self.file.close()
+        """Nothing to do: the file is closed after every frame."""
+
+
+def trim_xdmf(path, t_keep: float) -> tuple[int, float]:
+    """Remove the frames after ``t_keep`` [s] from an XDMF file written by XdmfSeries, and their
+    datasets from its HDF5 file (serial, rank 0; neither file open elsewhere). Returns (frames
+    removed, time of the last frame kept or -inf). Raises OSError (h5py's) when the HDF5 file
+    cannot be read, ET.ParseError when the XDMF file is not XML."""
+    import xml.etree.ElementTree as ET
+
+    import h5py
+
+    ET.register_namespace("xi", "http://www.w3.org/2001/XInclude")  # kept as written, not ns0
+    path = Path(path)
+    tree = ET.parse(path)
+    late, datasets, last = [], set(), -math.inf
+    for parent in tree.iter():
+        for grid in list(parent):
+            time_node = grid.find("Time") if grid.tag == "Grid" else None
+            if time_node is None:
+                continue
+            t = float(time_node.get("Value"))
+            if t <= t_keep * (1 + 1e-12):
+                last = max(last, t)
+                continue
+            late.append((parent, grid))
+            for item in grid.iter("DataItem"):
+                if item.get("Format") == "HDF" and item.text and ":" in item.text:
+                    datasets.add(item.text.strip().split(":", 1)[1])
+    with h5py.File(path.with_suffix(".h5"), "a") as h5:
+        for name in datasets:
+            if name in h5:
+                del h5[name]
+    for parent, grid in late:
+        parent.remove(grid)
+    if late:
+        tree.write(path, xml_declaration=True, encoding="utf-8")
+    return len(late), last
+
+
+def _format(value) -> str:
+    return f"{value:.12g}" if isinstance(value, (float, np.floating)) else str(value)
 
 
 class IntegralsCsv:
-    """One row per accepted step: the model's integrals plus the step report."""
+    """One row per accepted step: the model's integrals plus the step report, written to the
+    file and flushed as it is computed (rank 0 writes; every rank keeps ``rows``).
 
-    def __init__(self, path, comm):
+    ``rows`` given: the rows already in the file (a restart, see ``resume_integrals_csv``); new
+    rows are appended after them with the same columns."""
+
+    def __init__(self, path, comm, rows: list[dict] | None = None):
         self.path = Path(path)
         self.comm = comm
-        self.rows: list[dict] = []
+        self.rows: list[dict] = list(rows or [])
+        self._handle = None
+        self._writer = None
+        self._columns = list(self.rows[0]) if self.rows else None
 
-    def append(self, model, report) -> dict:
+    def row(self, model, report) -> dict:
+        """The row of the step just taken (every rank; the integrals are reduced)."""
         row = model.integrals()
         row.update(dt_s=report.dt, coupling_iterations=report.iterations,
                    splitting_residual=report.splitting_residual, rejections=report.rejections,
@@ -77,16 +139,71 @@ class IntegralsCsv:
         if model.transport is not None:
             lo, hi = model.transport.bounds()
             row.update(c_min=lo, c_max=hi)
+        return row
+
+    def write_row(self, row: dict) -> None:
+        """Append ``row`` to the file and flush it (rank 0; the other ranks keep it only)."""
         self.rows.append(row)
+        if self.comm.rank != 0:
+            return
+        if self._handle is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fresh = self._columns is None
+            self._columns = self._columns or list(row)
+            self._handle = self.path.open("w" if fresh else "a", newline="")
+            self._writer = csv.DictWriter(self._handle, fieldnames=self._columns)
+            if fresh:
+                self._writer.writeheader()
+        self._writer.writerow({k: _format(v) for k, v in row.items()})
+        self._handle.flush()
+
+    def append(self, model, report) -> dict:
+        """Compute, keep and write the row of the step just taken; returns it."""
+        row = self.row(model, report)
+        self.write_row(row)
         return row
 
     def write(self) -> Path:
-        if self.comm.rank == 0 and self.rows:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with self.path.open("w", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=list(self.rows[0]))
-                writer.writeheader()
-                for row in self.rows:
-                    writer.writerow({k: (f"{v:.12g}" if isinstance(v, (float, np.floating)) else v)
-                                     for k, v in row.items()})
+        """Close the file (every row is on disk already)."""
+        if self._handle is not None:
+            self._handle.close()
+            self._handle, self._writer = None, None
         return self.path
+
+
+def read_integrals_csv(path) -> tuple[list[dict], str]:
+    """The rows of an integrals.csv as dicts of floats, and a note ('' or what was dropped).
+
+    A run killed while writing leaves at most a last row cut short: it is dropped, not read
+    as NaN. Raises ValueError when the file is not an integrals.csv (no t_s column)."""
+    with Path(path).open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        if not reader.fieldnames or "t_s" not in reader.fieldnames:
+            raise ValueError("no t_s column: not an integrals.csv of suffem run")
+        rows, note = [], ""
+        for number, raw in enumerate(reader, start=2):
+            try:
+                if None in raw or any(v is None for v in raw.values()):
+                    raise ValueError("too few or too many fields")
+                rows.append({k: float(v) if v != "" else math.nan for k, v in raw.items()})
+            except ValueError as err:
+                note = f"line {number} dropped ({err}: a row cut short by a killed run)"
+                break
+    return rows, note
+
+
+def resume_integrals_csv(path, t_keep: float) -> list[dict]:
+    """Keep the rows up to ``t_keep`` [s] in an integrals.csv (a restart from a checkpoint at
+    that time), rewriting the file atomically; returns those rows."""
+    path = Path(path)
+    rows, _ = read_integrals_csv(path)
+    rows = [row for row in rows if row["t_s"] <= t_keep * (1 + 1e-10)]
+    temporary = path.with_name(path.name + ".tmp")
+    with temporary.open("w", newline="") as handle:
+        if rows:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            for row in rows:
+                writer.writerow({k: _format(v) for k, v in row.items()})
+    os.replace(temporary, path)
+    return rows

@@ -124,6 +124,14 @@ class FinesTransport:
     def commit(self) -> None:
         self.c_old.x.array[:] = self.c.x.array
 
+    def checkpoint_fields(self) -> dict:
+        """The committed concentration {name: (layout, values)} for suffem.fe.checkpoint."""
+        return {"c": ("concentration", self.c_old.x.array)}
+
+    def load_checkpoint_fields(self, fields: dict) -> None:
+        self.c.x.array[:] = fields["c"]
+        self.commit()
+
     def outflow_rate(self) -> float:
         """Fines volume leaving through the boundary per unit time [m3/s (per m in 2D)]."""
         return _integral(self.domain, self.outflow_rate_form)

@@ -72,3 +72,18 @@ def test_transport_delays_the_outflow_by_the_travel_time(rev):
     expected = np.interp(times[late] - 0.5 * travel, rev.t, rev.m_e[:, 0])
     assert np.max(np.abs(np.array(outflow)[late] - expected)) < 0.03 * rev.m_e[-1, 0]
     assert np.all(np.array(outflow) <= np.array(skeleton_loss) + 1e-12)
+
+
+@pytest.mark.parametrize("solver", ["lu", "amg"])
+def test_the_reported_splitting_residual_counts_a_flux_boundary(solver):
+    """The pressure equation's residual with its inflow term: ~0 for a converged solve (it left
+    the inflow out and read 1.0 with a flux condition, so every step reported 1.0)."""
+    pset = load_parameter_set("hk-cdg-lab")
+    domain = rectangle(0.02, HEIGHT, 2, 20)
+    inflow = GRADIENT * pset.physical.hydraulic_conductivity  # [m/s]
+    bcs = [FlowBC("bottom", "flux", inflow), FlowBC("top", "head", HEIGHT)]
+    model = SuffusionModel(domain, pset, bcs, UniformStress.triaxial(SIGMA3, Q),
+                           CouplingOptions(transport=False, dt_initial=5.0, flow_solver=solver))
+    report = model.step()
+    assert report.splitting_residual < 1e-9
+    assert model.flow.boundary_discharge()["top"] == pytest.approx(inflow * 0.02, rel=1e-9)

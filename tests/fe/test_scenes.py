@@ -1,39 +1,16 @@
 """Scene files: validation before any solve, only the physics asked for, and the shipped
 scenes run on coarse meshes with physical outcomes asserted."""
-import tomllib
-from pathlib import Path
-
 import numpy as np
 import pytest
 from mpi4py import MPI
 
 from suffem.cli import main
 from suffem.errors import SuffemInputError
-from suffem.fe.scene_model import build_model, build_scene_domain, describe_model, run_scene
+from suffem.fe.scene_model import build_model, build_scene_domain, describe_model
+from suffem.fe.scene_run import run_scene
 from suffem.scene import validate_scene
 
-SCENES = Path(__file__).parents[2] / "scenes"
-SHIPPED = sorted(SCENES.glob("*.toml"))
-COARSE_DAM = {"size": 2.0, "size_core": 0.8, "refine_distance": 2.0}
-COARSE_TUNNEL = {"size": 6.0, "size_near": 0.8, "refine_distance": 8.0}
-
-
-def shipped(name, **sections):
-    """The shipped scene ``name`` as a table, with ``sections`` merged in (one level deep)."""
-    raw = tomllib.loads((SCENES / f"{name}.toml").read_text())
-    for key, value in sections.items():
-        if isinstance(value, dict) and isinstance(raw.get(key), dict):
-            raw[key] = {**raw[key], **value}
-        else:
-            raw[key] = value
-    return raw
-
-
-def coarse_dam(**sections):
-    raw = shipped("dam_core", **sections)
-    raw["mesh"]["parameters"] = {**raw["mesh"]["parameters"], **COARSE_DAM}
-    return raw
-
+from scene_tables import COARSE_DAM, COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
 
 def built(raw, comm=MPI.COMM_WORLD):
     scene = validate_scene(raw, base=SCENES)
@@ -247,9 +224,9 @@ def test_run_scene_prints_progress_and_writes_the_same_summary_in_parallel(tmp_p
                   output={"directory": out, "every": 0.5})
     scene = validate_scene(raw, base=SCENES)
     summaries, lines = [], []
-    for c in (MPI.COMM_SELF, comm):
+    for k, c in enumerate((MPI.COMM_SELF, comm)):  # each run into a folder of its own
         lines.clear()
-        summaries.append(run_scene(scene, c, out=f"{out}/{c.size}-{comm.rank if c.size == 1 else 'all'}",
+        summaries.append(run_scene(scene, c, out=f"{out}/{k}-{comm.rank if c.size == 1 else 'all'}",
                                    stream=lines.append, progress_interval=0.0))
     steps = summaries[1]["steps"]
     if comm.rank == 0:

@@ -1,0 +1,117 @@
+"""Terzaghi's consolidation through the scene's flow-mechanics split (issue 12): a 4 m column in
+plane strain, drained at its loaded top, on an impervious rigid base, erosion off.
+
+The fixed-stress split is stable at every step size where the drained split diverged, its
+iterations do not grow as the step shrinks, its fixed point is the backward-Euler solution,
+the water it expels balances the discharge, and the degree of consolidation follows the
+series solution. The sweep over c_v dt/H^2 with timings is benchmarks/bench_consolidation.py."""
+import numpy as np
+import pytest
+
+from suffem.constitutive import bulk_modulus, shear_modulus
+from suffem.errors import SuffemComputationError
+from suffem.fe.scene_model import build_model, build_scene_domain
+from suffem.parameters import load_parameter_set
+from suffem.scene import validate_scene
+
+from consolidation import LOAD_KPA, SIGMA_KPA, column_scene, terzaghi_degree
+
+HEIGHT = 4.0
+CONDUCTIVITY = 1e-7  # [m/s]
+
+
+def oedometric_modulus(pset) -> float:
+    """M = K + 4G/3 of the column's soil at its initial state [Pa]."""
+    e, p = pset.physical.e0, 1e3 * SIGMA_KPA
+    return bulk_modulus(e, p, pset.mechanics) + 4.0 / 3.0 * shear_modulus(e, p, pset.mechanics)
+
+
+def consolidation_time(pset) -> float:
+    """H^2/c_v [s], c_v = K_hyd M / (rho_f g)."""
+    c_v = CONDUCTIVITY * oedometric_modulus(pset) / (pset.physical.rho_f * pset.physical.gravity)
+    return HEIGHT**2 / c_v
+
+
+@pytest.fixture(scope="module")
+def pset():
+    return load_parameter_set("hk-cdg-lab", {"physical.hydraulic_conductivity": CONDUCTIVITY, "mechanics.k_p": 1e6})
+
+
+def run(pset, factor, steps, **solver):
+    """``steps`` steps of c_v dt/H^2 = factor; (model, stagger iterations, degrees of consolidation,
+    water balances) per step."""
+    dt = factor * consolidation_time(pset)
+    scene = validate_scene(column_scene(HEIGHT, CONDUCTIVITY, dt, steps * dt, **solver))
+    model = build_model(scene, build_scene_domain(scene))
+    final = LOAD_KPA * 1e3 * HEIGHT / oedometric_modulus(pset)
+    record = []
+    model.run(steps * dt, on_step=lambda m, r: record.append(
+        (r.stagger_iterations, m.vertical_movement()[0] / final, m.water_balance_error())))
+    return (model, *map(np.array, zip(*record)))
+
+
+@pytest.mark.parametrize("factor", [1e-3, 1e-2, 0.1, 1.0, 10.0])
+def test_the_fixed_stress_split_converges_at_every_step_size_in_a_bounded_number_of_iterations(pset, factor):
+    """Measured: 7-8 iterations at c_v dt/H^2 = 1e-3 and 1e-2, 5-6 at 0.1 and 1, 2-5 at 10
+    (Anderson-mixed; without the mixing 11-12 and 8), no rejected step, and the water expelled
+    balances the discharge to 4e-8 of the largest discharge."""
+    model, iterations, degree, balance = run(pset, factor, 4)
+    assert model.total_rejections == 0
+    assert iterations.max() <= 10
+    assert np.all(np.abs(balance) < 1e-6)
+    assert np.all(np.diff(degree) > -1e-9) and 0.0 < degree[-1] < 1.0 + 1e-3
+
+
+def test_the_drained_split_diverges_where_the_fixed_stress_split_does_not(pset):
+    """The split of before: the error grows by 4/(pi^2 c_v dt/H^2) per iteration, so at 1e-2 no
+    step is accepted down to dt_min."""
+    with pytest.raises(SuffemComputationError, match="time step below dt_min"):
+        run(pset, 1e-2, 2, split="drained")
+
+
+def test_the_converged_split_is_the_backward_euler_solution(pset):
+    """The split to its default tolerance against the same split to 1e-12 (the monolithic
+    backward-Euler solution of the same discretisation): the degree of consolidation to 1e-6."""
+    _, _, default, _ = run(pset, 1e-2, 4)
+    _, iterations, tight, _ = run(pset, 1e-2, 4, stagger_tol=1e-12, max_stagger_iterations=100)
+    assert iterations.max() > 10  # the tight one did iterate further
+    assert np.max(np.abs(default - tight)) < 1e-6
+
+
+def test_the_degree_of_consolidation_follows_terzaghi(pset):
+    """Steps of c_v dt/H^2 = 0.005 (from 1e-4, doubling): the degree of consolidation within
+    1 % of the series at T = 0.1, 0.2 and 0.5 (measured -0.6, -0.4, -0.3 %; with steps of 0.002
+    -0.3, -0.2, -0.17 %: backward Euler's first-order error, the mesh (16 to 64 cells over H)
+    changes it by 0.03 %)."""
+    tH = consolidation_time(pset)
+    scene = validate_scene(column_scene(HEIGHT, CONDUCTIVITY, 1e-4 * tH, 0.5 * tH))
+    scene["time"]["dt_max_s"] = 0.005 * tH
+    model = build_model(scene, build_scene_domain(scene))
+    final = LOAD_KPA * 1e3 * HEIGHT / oedometric_modulus(pset)
+    times = {T * tH: T for T in (0.1, 0.2, 0.5)}
+    found = {}
+
+    def record(m, report):
+        for t, T in times.items():
+            if abs(m.t - t) < 1e-9 * t:
+                found[T] = m.vertical_movement()[0] / final
+
+    model.run(0.5 * tH, on_step=record, breakpoints=list(times))
+    assert sorted(found) == [0.1, 0.2, 0.5]
+    for T, degree in found.items():
+        assert degree == pytest.approx(terzaghi_degree(T)[0], rel=1e-2), T
+
+
+def test_a_uniform_initial_deviator_is_vertical_in_plane_strain():
+    """[mechanics.initial_stress] q_kPa is the extra vertical stress: on y in 2D, not on the
+    out-of-plane axis. sigma3 = 50, q = 50 under a 100 kPa top pressure is in equilibrium, so the
+    first step moves nothing (before: it settled as under +50 kPa, 0.7 mm here)."""
+    raw = column_scene(HEIGHT, CONDUCTIVITY, 10.0, 10.0)
+    raw["mechanics"]["initial_stress"] = {"kind": "uniform", "sigma3_kPa": 50.0, "q_kPa": 50.0}
+    raw["mechanics"]["boundary"]["ground_surface"]["value_kPa"] = 100.0
+    scene = validate_scene(raw)
+    model = build_model(scene, build_scene_domain(scene))
+    model.run(10.0)
+    settlement, heave = model.vertical_movement()
+    assert settlement < 1e-9 and heave < 1e-9
+    assert model.p_eff.min() == pytest.approx(200e3 / 3.0, rel=1e-6)
