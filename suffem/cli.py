@@ -7,7 +7,6 @@ Every input is checked before any computation; errors name the field at fault.
 from __future__ import annotations
 
 import argparse
-import math
 import inspect
 import sys
 from pathlib import Path

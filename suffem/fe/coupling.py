@@ -504,10 +504,16 @@ class SuffusionModel:
         """The change of the skeleton's state over the last stagger iteration [-] (inf for the
         first): of p' relative to max p', of eta, and of the volumetric strain relative to the
         step's own increment of it, max |eps_v - eps_v(t)|, since that increment over dt is
-        the water the skeleton expels: the water balance then closes to stagger_tol."""
+        the water the skeleton expels: the water balance then closes to stagger_tol. The
+        increment is floored at 1e-3 of the elastic strain of the stress, max p'/K_dr: Newton
+        solves the skeleton to 1e-10 of its whole load, so strain changes below about 1e-10
+        p'/K_dr are its round-off, not the split's (a step in which nothing moves would never
+        converge; theory section 8)."""
         owned = slice(0, self.n_owned)
         increment = np.abs(self.volumetric_strain[owned] - self.volumetric_strain_committed[owned])
-        local = [np.max(self.p_eff[owned], initial=0.0), np.max(increment, initial=0.0), 0.0, 0.0, 0.0]
+        elastic = self.p_eff[owned] / self.mechanics.cell_drained_bulk_modulus()[owned]
+        local = [np.max(self.p_eff[owned], initial=0.0),
+                 max(np.max(increment, initial=0.0), 1e-3 * np.max(elastic, initial=0.0)), 0.0, 0.0, 0.0]
         if previous is not None:
             for k, (now, before) in enumerate(zip((self.p_eff, self.eta, self.volumetric_strain), previous)):
                 local[2 + k] = np.max(np.abs(now[owned] - before[owned]), initial=0.0)

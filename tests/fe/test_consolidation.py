@@ -115,3 +115,25 @@ def test_a_uniform_initial_deviator_is_vertical_in_plane_strain():
     settlement, heave = model.vertical_movement()
     assert settlement < 1e-9 and heave < 1e-9
     assert model.p_eff.min() == pytest.approx(200e3 / 3.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("flow_solver", ["lu", "amg"])
+def test_consolidation_in_dimensionless_time_does_not_depend_on_the_conductivity(flow_solver):
+    """The column at K = 1e-13, 1e-7 and 1 m/s (a clay to a gravel), each with steps of
+    c_v dt/H^2 = 0.01: the same degree of consolidation after 4 steps to 1e-6, in the same
+    number of stagger iterations. The pressure system's entries span 1e13 between them (issue 11,
+    field-range inputs, with mechanics)."""
+    degrees, counts = [], []
+    for conductivity in (1e-13, 1e-7, 1.0):
+        pset = load_parameter_set("hk-cdg-lab", {"physical.hydraulic_conductivity": conductivity, "mechanics.k_p": 1e6})
+        c_v = conductivity * oedometric_modulus(pset) / (pset.physical.rho_f * pset.physical.gravity)
+        dt = 0.01 * HEIGHT**2 / c_v
+        scene = validate_scene(column_scene(HEIGHT, conductivity, dt, 4 * dt, flow_solver=flow_solver))
+        model = build_model(scene, build_scene_domain(scene))
+        iterations = []
+        model.run(4 * dt, on_step=lambda m, r: iterations.append(r.stagger_iterations))
+        degrees.append(model.vertical_movement()[0] * oedometric_modulus(pset) / (LOAD_KPA * 1e3 * HEIGHT))
+        counts.append(iterations)
+        assert model.total_rejections == 0
+    assert np.ptp(degrees) < 1e-6
+    assert counts[0] == counts[1] == counts[2]

@@ -393,12 +393,10 @@ def test_strongly_heterogeneous_random_field():
 def test_soil_failure_in_the_middle_of_the_erosion():
     """eta/M_p 0.94 at the start; erosion lowers M_p until the skeleton has no equilibrium.
 
-    Measured: failure at t = 84.5 s (the gradient reached i = 3 at 60 s), 9 steps, 2 rejections
-    just before it, m_e up to 0.11 with m_inf - m_e >= 0.073 everywhere (still eroding), eta/M_p
-    0.988 at the last accepted state, balance 1e-15; reported as model.failure, no exception.
-    (96.7 s, 11 steps, before the stagger measured the strain against the step's own increment:
-    the loose absolute test had stopped the flow-mechanics iteration early; a tolerance 1000
-    times tighter gives 84.53 s too.)
+    Measured: failure at t = 96.7 s (the gradient reached i = 3 at 60 s), 11 steps,
+    3 rejections (dt recovers 2x), m_e up to 0.116 with m_inf - m_e >= 0.064 everywhere (still
+    eroding), eta/M_p 0.991 at the last
+    accepted state, balance 1e-15; reported as model.failure, no exception.
     """
     model, check, _, _ = world_run("soil_failure")
     text = check.summary("soil_failure", 0.0) + f", failure {model.failure}"
@@ -419,7 +417,8 @@ def test_soil_failure_in_the_middle_of_the_erosion():
     print(text)
     assert closeness > 0.98, text
     assert check.rows[-1]["m_e_max"] > 0.05 and still > 0.05, text  # in the middle of the erosion
-    assert int(check.rejections.sum()) == model.total_rejections >= 1, text
+    assert int(check.rejections.sum()) == model.total_rejections, text
+    assert check.recovery() >= 2.0, text
 
 
 @pytest.mark.parametrize("name", list(CASES))

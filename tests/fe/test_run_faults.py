@@ -26,6 +26,9 @@ SUFFEM = [sys.executable, "-m", "suffem.cli"]
 MPIRUN = shutil.which("mpirun")
 ENV = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1", "MPLBACKEND": "Agg"}
 needs_mpirun = pytest.mark.skipif(MPIRUN is None, reason="no mpirun")
+# a restart against the run that was not stopped, serially: to the last bit with DOLFINx 0.5
+# (Debian 12), to round-off with 0.9 (Debian 13)
+SERIAL = 1e-12
 
 
 def scene_file(folder: Path, name="dam.toml", **output) -> Path:
@@ -102,7 +105,7 @@ def test_sigterm_stops_after_the_step_and_the_restart_gives_the_answer_of_an_uns
     code, stdout, stderr, _ = finished(SUFFEM + ["run", str(path), "--restart"])
     assert code == 0, stderr
     assert f"continuing from t = {table[-1]['t_s']:g} s" in stdout
-    assert_same_rows(reference_rows(path, tmp_path / "reference"), rows(out), rtol=0.0)
+    assert_same_rows(reference_rows(path, tmp_path / "reference"), rows(out), rtol=SERIAL)
 
 
 def test_sigkill_leaves_rows_frames_and_the_last_checkpoint_readable(tmp_path):
@@ -125,7 +128,7 @@ def test_sigkill_leaves_rows_frames_and_the_last_checkpoint_readable(tmp_path):
     assert record["status"] == "running" and record["checkpoint"]["step"] >= 4
     code, _, stderr, _ = finished(SUFFEM + ["run", str(path), "--restart"])
     assert code == 0, stderr
-    assert_same_rows(reference_rows(path, tmp_path / "reference"), rows(out), rtol=0.0)
+    assert_same_rows(reference_rows(path, tmp_path / "reference"), rows(out), rtol=SERIAL)
 
 
 @needs_mpirun
@@ -148,6 +151,14 @@ def test_sigusr1_to_mpirun_stops_both_ranks_cleanly(tmp_path):
 
 
 # ---------------------------------------------------------------- ranks that disagree or fail alone
+PER_RANK = """
+import ast, sys
+from mpi4py import MPI
+from suffem.cli import main
+sys.exit(main(ast.literal_eval(sys.argv[1])[MPI.COMM_WORLD.rank]))
+"""
+
+
 @needs_mpirun
 @pytest.mark.parametrize("case", ["different scenes", "a bad scene on one rank", "different folders",
                                   "output path is a file"])
@@ -158,15 +169,16 @@ def test_a_fault_on_some_ranks_ends_the_whole_job_within_seconds_with_one_line(t
     bad = scene_file(tmp_path, "bad.toml")
     bad.write_text(bad.read_text().replace("K0 = 0.5", "K0 = -0.5"))
     (tmp_path / "afile").write_text("x")
-    run = SUFFEM + ["run"]
-    mpmd = {"different scenes": (run + [str(good)], run + [str(other)]),
-            "a bad scene on one rank": (run + [str(good)], run + [str(bad)]),
-            "different folders": (run + [str(good)], run + [str(good), "--out", str(tmp_path / "elsewhere")])}
-    if case in mpmd:
-        first, second = mpmd[case]
-        command = [MPIRUN, "--oversubscribe", "-n", "1"] + first + [":", "-n", "1"] + second
+    per_rank = {"different scenes": (["run", str(good)], ["run", str(other)]),
+                "a bad scene on one rank": (["run", str(good)], ["run", str(bad)]),
+                "different folders": (["run", str(good)], ["run", str(good), "--out", str(tmp_path / "elsewhere")])}
+    if case in per_rank:
+        # what mpirun's MPMD form (-n 1 A : -n 1 B) does; Open MPI 5.0.7's mpirun crashes on that
+        # form in the Debian 13 chroot, so each rank picks its own arguments
+        first, second = per_rank[case]
+        command = [MPIRUN, "--oversubscribe", "-n", "2", sys.executable, "-c", PER_RANK, repr((first, second))]
     else:
-        command = [MPIRUN, "--oversubscribe", "-n", "2"] + run + [str(good), "--out", str(tmp_path / "afile")]
+        command = [MPIRUN, "--oversubscribe", "-n", "2"] + SUFFEM + ["run", str(good), "--out", str(tmp_path / "afile")]
     code, _, stderr, seconds = finished(command, timeout=60)
     assert code == 2 and seconds < 45
     expected = {"different scenes": r"the ranks were given different scenes \(rank 0: .*dam.toml, rank 1: .*other.toml\)",

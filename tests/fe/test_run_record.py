@@ -76,9 +76,10 @@ def test_a_run_stopped_in_a_step_restarts_to_the_answer_of_the_run_not_stopped(t
     assert restarted["status"] == "completed" and whole["status"] == "completed"
     assert len(restarted["restarts"]) == 1 and 0 < restarted["restarts"][0]["from_t_s"] < scene["time"]["end_s"]
     assert restarted["steps"] == whole["steps"]
-    assert_same_rows(rows(f"{out}/whole"), rows(f"{out}/stopped"), rtol=1e-8 if MPI.COMM_WORLD.size > 1 else 0.0)
-    assert_same_fields(f"{out}/whole/checkpoint.h5", f"{out}/stopped/checkpoint.h5",
-                       rtol=1e-8 if MPI.COMM_WORLD.size > 1 else 0.0)
+    # serially to the last bit with DOLFINx 0.5 (Debian 12), to round-off with 0.9 (Debian 13)
+    rtol = 1e-8 if MPI.COMM_WORLD.size > 1 else 1e-12
+    assert_same_rows(rows(f"{out}/whole"), rows(f"{out}/stopped"), rtol=rtol)
+    assert_same_fields(f"{out}/whole/checkpoint.h5", f"{out}/stopped/checkpoint.h5", rtol=rtol)
     with h5py.File(f"{out}/stopped/fields.h5", "r") as h5:  # each output time once, none lost
         with h5py.File(f"{out}/whole/fields.h5", "r") as reference:
             assert sorted(h5["Function/m_e"]) == sorted(reference["Function/m_e"])
@@ -123,7 +124,7 @@ def test_a_failed_step_keeps_its_record_and_restarts_after_the_fix(tmp_path):
     fixed = validate_scene(dam(), base=SCENES)
     assert run(fixed, f"{tmp_path}/a", restart=True)["status"] == "completed"
     run(fixed, f"{tmp_path}/b")
-    assert_same_rows(rows(f"{tmp_path}/a"), rows(f"{tmp_path}/b"), rtol=0.0)
+    assert_same_rows(rows(f"{tmp_path}/a"), rows(f"{tmp_path}/b"), rtol=1e-12)
 
 
 # ---------------------------------------------------------------- what a restart accepts

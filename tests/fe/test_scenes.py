@@ -10,7 +10,7 @@ from suffem.fe.scene_model import build_model, build_scene_domain, describe_mode
 from suffem.fe.scene_run import run_scene
 from suffem.scene import validate_scene
 
-from scene_tables import COARSE_DAM, COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
+from scene_tables import COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
 
 def built(raw, comm=MPI.COMM_WORLD):
     scene = validate_scene(raw, base=SCENES)
