@@ -52,9 +52,9 @@ def run(pset, factor, steps, **solver):
 
 @pytest.mark.parametrize("factor", [1e-3, 1e-2, 0.1, 1.0, 10.0])
 def test_the_fixed_stress_split_converges_at_every_step_size_in_a_bounded_number_of_iterations(pset, factor):
-    """Measured: 7-8 iterations at c_v dt/H^2 = 1e-3 and 1e-2, 5-6 at 0.1 and 1, 2-5 at 10
-    (Anderson-mixed; without the mixing 11-12 and 8), no rejected step, and the water expelled
-    balances the discharge to 4e-8 of the largest discharge."""
+    """Measured: 6-8 iterations at c_v dt/H^2 = 1e-3 and 1e-2, 5-6 at 0.1, 4-5 at 1, 2-4 at 10
+    (Anderson-mixed; without the mixing 10-12 at the small steps), no rejected step, and the
+    water expelled balances the discharge to 7e-7 of the largest discharge or better."""
     model, iterations, degree, balance = run(pset, factor, 4)
     assert model.total_rejections == 0
     assert iterations.max() <= 10
