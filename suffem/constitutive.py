@@ -439,6 +439,22 @@ def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops
     return new_state, tangent, info
 
 
+def shifted(state: MaterialState, attraction) -> MaterialState:
+    """The state as the model sees it with an attraction a [Pa] (a number or one per point):
+    sigma' - a I, i.e. at p' + a (tension positive Mandel)."""
+    return state._replace(sigma=state.sigma - np.asarray(attraction, dtype=float)[..., None] * IDENTITY)
+
+
+def stress_update_with_attraction(state: MaterialState, d_eps, par: CriticalStateParameters):
+    """:func:`stress_update` in the stress space shifted by the set's attraction a: the skeleton
+    has the stiffness and strength of p' + a, so it carries p' down to -a (an apparent cohesion
+    a tan phi_c) instead of failing at p' = 0 (theory section 8). a = 0 is stress_update."""
+    if not par.attraction:
+        return stress_update(state, d_eps, par)
+    new, tangent, info = stress_update(shifted(state, par.attraction), d_eps, par)
+    return shifted(new, -par.attraction), tangent, info
+
+
 def yield_function(sigma, eps_dp, M_p, k_p, ops: MathOps = NUMPY):
     """f = q - H(eps_dp) p' [Pa] for tension-positive Mandel sigma (N, 6) [Pa].
 

@@ -176,6 +176,29 @@ def _fragment_zones(gmsh, zones: dict) -> dict:
     return {n: out[n] for n in names}
 
 
+def _cut_in_lifts(gmsh, surfaces: dict, layout: dict, lift_height: float) -> dict:
+    """The dam's embankment zones cut by the horizontal lines y = k lift_height (0 < y < H),
+    each drawn from face to face; {zone: [new tags]}."""
+    occ = gmsh.model.occ
+    H, x_up, x_down = layout["height"], layout["x_up_toe"], layout["x_down_toe"]
+    up, down = layout["params"]["upstream_slope"], layout["params"]["downstream_slope"]
+    levels = [k * lift_height for k in range(1, int(math.ceil(H / lift_height - 1e-9)))]
+    lines = [occ.addLine(occ.addPoint(x_up + up * y, y, 0.0), occ.addPoint(x_down - down * y, y, 0.0)) for y in levels]
+    embankment = [name for name in surfaces if name not in ("foundation", "cutoff")]
+    dimtags = [(2, t) for name in embankment for t in surfaces[name]]
+    _, mapping = occ.fragment(dimtags, [(1, t) for t in lines])
+    occ.synchronize()
+    out = dict(surfaces)
+    k = 0
+    for name in embankment:
+        pieces = []
+        for _ in surfaces[name]:
+            pieces += [t for d, t in mapping[k] if d == 2]
+            k += 1
+        out[name] = pieces
+    return out
+
+
 def _classify_boundary(gmsh, entities, classify) -> dict:
     """{group: [tags]} of the boundary of ``entities`` (dim, tag), by ``classify(x, y, z)`` of
     each boundary entity's centre of mass. Internal interfaces cancel (combined boundary)."""
@@ -252,7 +275,8 @@ def dam_layout(height: float, crest_width: float, upstream_slope: float,
                filter_width: float, foundation_depth: float, upstream_extent: float,
                downstream_extent: float, cutoff_depth: float, cutoff_width: float,
                toe_drain_length: float, size: float, size_core: float,
-               refine_distance: float, extrude_length: float, extrude_layers: int) -> dict:
+               refine_distance: float, extrude_length: float, extrude_layers: int,
+               lift_height: float = 0.0) -> dict:
     """The checked geometry of :func:`build_dam`: zone polygons and key abscissae [m].
 
     Pure (no gmsh): every check on the input happens here.
@@ -265,7 +289,7 @@ def dam_layout(height: float, crest_width: float, upstream_slope: float,
     _nonnegative(core_slope=core_slope, filter_width=filter_width, foundation_depth=foundation_depth,
                  upstream_extent=upstream_extent, downstream_extent=downstream_extent,
                  cutoff_depth=cutoff_depth, toe_drain_length=toe_drain_length,
-                 refine_distance=refine_distance, extrude_length=extrude_length)
+                 refine_distance=refine_distance, extrude_length=extrude_length, lift_height=lift_height)
     H, cw, ct, cs, fw = height, crest_width, core_top_width, core_slope, filter_width
     _require(size_core <= size, "size_core", f"<= size = {size} m", size_core)
     _require(ct / 2 + fw < cw / 2, "core_top_width",
@@ -327,7 +351,8 @@ def build_dam(gmsh, height: float = 10.0, crest_width: float = 6.0, upstream_slo
               filter_width: float = 1.0, foundation_depth: float = 8.0, upstream_extent: float = 15.0,
               downstream_extent: float = 15.0, cutoff_depth: float = 0.0, cutoff_width: float = 2.0,
               toe_drain_length: float = 4.0, size: float = 0.6, size_core: float = 0.25,
-              refine_distance: float = 3.0, extrude_length: float = 0.0, extrude_layers: int = 10) -> dict:
+              refine_distance: float = 3.0, extrude_length: float = 0.0, extrude_layers: int = 10,
+              lift_height: float = 0.0) -> dict:
     """A zoned embankment dam cross-section on a foundation layer (plane, x-y; or extruded along z).
 
     Coordinates: x horizontal, from upstream (left) to downstream (right), x = 0 on the
@@ -358,10 +383,16 @@ def build_dam(gmsh, height: float = 10.0, crest_width: float = 6.0, upstream_slo
     Mesh sizes: ``size_core`` in the core, filter and cutoff, growing linearly to ``size``
     over ``refine_distance`` outside them: the gradients and the erosion concentrate in and
     around the core, the shells and the foundation far away only carry the flow.
+
+    ``lift_height`` > 0: the embankment's zones are cut by horizontal lines every lift_height
+    from the ground up, so that its lifts (staged construction, [construction] of a scene)
+    are bands of whole cells.
     """
     layout = dam_layout(**{k: v for k, v in locals().items() if k != "gmsh"})  # the same names
     occ = gmsh.model.occ
     surfaces = _fragment_zones(gmsh, {name: _polygon(gmsh, pts) for name, pts in layout["zones"].items()})
+    if lift_height > 0:
+        surfaces = _cut_in_lifts(gmsh, surfaces, layout, lift_height)
     H, D = height, layout["foundation_depth"]
     tol = 1e-7 * layout["scale"]
     x_up, x_down, x_drain = layout["x_up_toe"], layout["x_down_toe"], layout["x_drain_top"]
@@ -604,6 +635,7 @@ PARAMETERS = {
         "refine_distance": ("m", "distance over which the size grows from size_core to size"),
         "extrude_length": ("m", "extrude the section along z over this length (0: 2D)"),
         "extrude_layers": ("-", "element layers of the extrusion (each turns a triangle into 3 tetrahedra)"),
+        "lift_height": ("m", "cut the embankment by horizontal lines every lift_height (staged construction; 0: none)"),
     },
     "tunnel": {
         "width": ("m", "model width, x from -width/2 to width/2"),

@@ -95,6 +95,9 @@ class CriticalStateParameters:
     chi: float  # transition width of Eq. 17 (the paper's zeta)
     R_d: float  # size ratio coarse/fine
     k_p: float | None  # plastic modulus of B4; None means Eq. 15: k_p = 3G/p'
+    # attraction a [Pa]: the model is evaluated at p' + a (an apparent cohesion a tan phi_c of a
+    # compacted fill); 0, the paper's cohesionless skeleton, unless a set or a scene gives it
+    attraction: float = 0.0
 
 
 # ---------------------------------------------------------------- schemas
@@ -151,6 +154,7 @@ MECHANICS_SCHEMA = {
     "chi": ("dimensionless", True),
     "R_d": ("dimensionless", True),
     "k_p": ("dimensionless", False),
+    "attraction": ("stress", False),
 }
 
 EROSION_LAWS = {"stress-dependent": STRESS_DEPENDENT_SCHEMA, "stress-free": STRESS_FREE_SCHEMA}
@@ -197,6 +201,7 @@ RANGES = {
         "chi": (0.0, INF, True, False, "1"),
         "R_d": (1.0, INF, False, False, "1"),
         "k_p": (0.0, INF, True, False, "1"),
+        "attraction": (0.0, INF, False, False, "Pa"),
     },
 }
 

@@ -21,7 +21,7 @@ from .units import si_factor
 
 PHYSICS_SWITCHES = ("flow", "erosion", "transport", "mechanics", "gravity", "unconfined")
 FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux", "leakage")
-MECHANICS_BC_KINDS = ("pressure", "fixed", "roller", "displacement")
+MECHANICS_BC_KINDS = ("pressure", "water", "fixed", "roller", "displacement")
 SCHEDULE_KINDS = ("constant", "table", "staged")
 STRESS_KINDS = ("uniform", "triaxial", "geostatic")
 RANDOM_QUANTITIES = ("e0", "fc0")
@@ -100,6 +100,16 @@ SCHEMA = {
     "flow": Key("table", default={}),
     "mechanics": Key("table", default={}),
     "random_fields": Key("table", default={}),
+    # staged construction, with mechanics: zones built in lifts (suffem.fe.coupling.Construction)
+    "construction": {
+        "zones": Key("string", default="", help="comma-separated zones built in lifts (with mechanics)"),
+        "lift_tops_m": Key("numbers", default=[], help="the elevation of each lift's top [m], increasing"),
+        "start": Key("number", default=0.0, low=0.0, help="when the first lift is placed [time.unit]"),
+        "lift_duration": Key("number", default=1.0, low=0.0, low_open=True,
+                             help="each lift's weight is ramped in over this time, the next follows [time.unit]"),
+        "placement_stress_kPa": Key("number", default=1.0, low=0.0,
+                                    help="the isotropic p' a cell is built with"),
+    },
 }
 
 MATERIAL_SCHEMA = {
@@ -137,6 +147,8 @@ MECHANICS_BC_SCHEMA = {
     "kind": Key("string", choices=MECHANICS_BC_KINDS),
     "value_kPa": Key("number", default=0.0, help="pressure (compression positive)"),
     "value_m": Key("number", default=0.0, help="displacement"),
+    "level_m": Key("number", default=None, help="water: the level of the water standing on the face [m]"),
+    "schedule": Key("string", default="", help="water: a name in [schedules] for the level (instead of level_m)"),
     "axis": Key("integer", default=None, low=0, high=2, help="roller, displacement: 0, 1 or 2"),
     "point": Key("numbers", default=None, help="restrict to the group's node nearest this point [m]"),
 }
@@ -309,9 +321,44 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
             if bc["kind"] in ("roller", "displacement") and bc["axis"] is None:
                 raise SuffemInputError(f"mechanics.boundary.{name}.axis: required for kind {bc['kind']!r}; "
                                        "allowed: 0, 1, 2")
+            if bc["kind"] == "water":
+                if not physics["gravity"]:
+                    raise SuffemInputError(f"mechanics.boundary.{name}: kind 'water' needs physics.gravity = true")
+                _check_value_or_schedule(f"mechanics.boundary.{name}", bc, scene["schedules"], "level_m")
+            elif bc["schedule"] or bc["level_m"] is not None:
+                raise SuffemInputError(f"mechanics.boundary.{name}: level_m and schedule are for kind 'water' "
+                                       f"(this condition is {bc['kind']!r})")
     elif scene["mechanics"]:
         raise SuffemInputError("mechanics: the scene has a [mechanics] table but physics.mechanics = false")
+    _check_construction(scene, raw)
     return scene
+
+
+def _check_construction(scene, raw) -> None:
+    """[construction]: zones built in lifts, with mechanics (times to seconds)."""
+    cfg = scene["construction"]
+    if not raw.get("construction"):
+        cfg["lifts"] = []
+        return
+    if not scene["physics"]["mechanics"]:
+        raise SuffemInputError("construction: staged construction needs physics.mechanics = true")
+    zones = [z.strip() for z in cfg["zones"].split(",") if z.strip()]
+    if not zones:
+        raise SuffemInputError("construction.zones: name the zones built in lifts, e.g. "
+                               "\"core, filter, upstream_shell, downstream_shell\"")
+    for zone in zones:
+        if zone not in scene["materials"]:
+            raise SuffemInputError(f"construction.zones: {zone!r} is not a zone of [materials]; allowed: "
+                                   f"{', '.join(scene['materials'])}")
+    tops = cfg["lift_tops_m"]
+    if not tops:
+        raise SuffemInputError("construction.lift_tops_m: give the elevation of each lift's top [m], e.g. [2.0, 4.0]")
+    if any(b <= a for a, b in zip(tops, tops[1:])):
+        raise SuffemInputError(f"construction.lift_tops_m: must increase strictly (got {tops})")
+    factor = si_factor(scene["time"]["unit"], "time", "time.unit")
+    start, duration = cfg["start"] * factor, cfg["lift_duration"] * factor
+    cfg["zones"] = zones
+    cfg["lifts"] = [(start + k * duration, duration, top) for k, top in enumerate(tops)]
 
 
 def _check_schedule(name, schedule, time):
@@ -327,15 +374,15 @@ def _check_schedule(name, schedule, time):
         raise SuffemInputError(f"{where}.ramp: must be < stage ({schedule['stage']:g} {time['unit']})")
 
 
-def _check_value_or_schedule(where, bc, schedules):
+def _check_value_or_schedule(where, bc, schedules, value_key="value"):
     if bc["schedule"]:
-        if bc["value"] is not None:
-            raise SuffemInputError(f"{where}: give value or schedule, not both")
+        if bc[value_key] is not None:
+            raise SuffemInputError(f"{where}: give {value_key} or schedule, not both")
         if bc["schedule"] not in schedules:
             raise SuffemInputError(f"{where}.schedule: {bc['schedule']!r} is not in [schedules]; "
                                    f"allowed: {', '.join(schedules) or '(none defined)'}")
-    elif bc["value"] is None:
-        raise SuffemInputError(f"{where}: a value (number) or a schedule (a name in [schedules]) is required")
+    elif bc[value_key] is None:
+        raise SuffemInputError(f"{where}: a {value_key} (number) or a schedule (a name in [schedules]) is required")
 
 
 def make_schedule(schedule: dict, time: dict):

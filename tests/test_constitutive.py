@@ -159,3 +159,24 @@ def test_impossible_return_is_flagged_not_nan():
     assert all(np.isfinite(a).all() for a in new) and np.isfinite(T).all()
     assert np.array_equal(new.sigma[0], state.sigma[0]) and new.e[0] == state.e[0]
     assert np.array_equal(T[0], c.elastic_stiffness(*c.step_moduli(state, par)[:2])[0])
+
+
+def test_an_attraction_is_the_model_at_p_plus_a_and_carries_a_little_tension():
+    """With an attraction a the update of sigma' is the update of sigma' - a I, shifted back
+    (the tangent is the same): the stress-free point p' = 0 has the stiffness of p' = a, and a
+    small isotropic extension leaves it at p' < 0 instead of failing; without it, it fails."""
+    par = parameters()
+    shifted_par = dataclasses.replace(par, attraction=5e3)
+    state, d_eps = mixed_states(par)
+    with_a, tangent_a, info_a = c.stress_update_with_attraction(c.shifted(state, -5e3), d_eps, shifted_par)
+    plain, tangent, info = c.stress_update(state, d_eps, par)
+    assert np.allclose(with_a.sigma - 5e3 * c.IDENTITY, plain.sigma, rtol=0, atol=1e-6 * np.abs(plain.sigma).max())
+    assert np.allclose(tangent_a, tangent) and np.array_equal(info_a.failed, info.failed)
+    stress_free = c.isotropic_state(np.zeros(1), np.full(1, 0.5), np.full(1, 0.35))
+    stress_free = stress_free._replace(sigma=np.zeros((1, 6)))
+    extension = 1e-5 * c.IDENTITY[None, :]
+    _, _, info = c.stress_update(stress_free, extension, par)
+    assert info.failed[0]
+    held, _, info = c.stress_update_with_attraction(stress_free, extension, shifted_par)
+    assert not info.failed[0] and -5e3 < c.invariants(held.sigma)[0][0] < 0.0
+    assert c.stress_update_with_attraction(state, d_eps, par)[0].sigma == pytest.approx(plain.sigma)

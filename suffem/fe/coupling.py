@@ -112,6 +112,43 @@ class MechanicsSetup:
     # more SkeletonMechanics solver keywords: amg, pc_reuse, krylov_guess, linear_rtol,
     # petsc_options, rtol, max_iterations (e.g. {"amg": "hypre"}); None: their defaults
     solver_options: dict | None = None
+    construction: "Construction | None" = None  # staged construction: lifts built one after the other
+
+
+UNBUILT_PERMEABILITY = 1e-6  # what is not built yet lets this share of its permeability through [-]
+
+
+@dataclass
+class Construction:
+    """Staged construction (an embankment built in lifts): each lift, a set of cells, is built at
+    its start time and its weight ramped in linearly over its duration, on the deformed ground
+    below (theory section 8, "Staged construction"). Until then its cells carry no stress, no
+    weight, no water pressure, let no water through and do not erode.
+
+    lifts: [(start [s], duration [s] > 0, cells: a boolean per local cell, DG0 order)], in the
+    order they are built; placement_stress: the isotropic p' a cell is built with [Pa]."""
+
+    lifts: list
+    placement_stress: float = 1e3
+
+    def unbuilt_at_start(self, n_cells: int) -> np.ndarray:
+        out = np.zeros(n_cells, dtype=bool)
+        for _, _, cells in self.lifts:
+            out |= np.asarray(cells, dtype=bool)
+        return out
+
+    def times(self) -> list[float]:
+        """Every lift's start and end [s]: the run lands on them."""
+        return sorted({t for start, duration, _ in self.lifts for t in (start, start + duration)})
+
+    def weight_factors(self, t: float, built: np.ndarray) -> np.ndarray:
+        """Per cell the share of its weight carried at time t [s]: 1 where built before any lift,
+        the ramp (t - start)/duration in a lift being placed, 0 where not built."""
+        factors = built.astype(float)
+        for start, duration, cells in self.lifts:
+            cells = np.asarray(cells, dtype=bool)
+            factors[cells & built] = min(max((t - start) / duration, 0.0), 1.0)
+        return factors
 
 
 @dataclass
@@ -246,11 +283,19 @@ class SuffusionModel:
             water_source = self.skeleton_source if water_source is None else water_source + self.skeleton_source
         if opt.split not in SPLITS:
             raise SuffemInputError(f"solver.split: {opt.split!r} unknown; allowed: {', '.join(SPLITS)}")
+        self.construction = None if mechanics is None else mechanics.construction
+        self.built = None  # staged construction: the cells built so far (bool per local cell, DG0 order)
+        permeability_factor = None
+        if self.construction is not None:
+            self.built = ~self.construction.unbuilt_at_start(self.n_local)
+            permeability_factor = dg0("built_permeability_factor", np.where(self.built, 1.0, UNBUILT_PERMEABILITY))
         self.flow = DarcyFlow(domain, fluid, self.phi, c, bcs, degree=opt.pressure_degree,
                               source=water_source, solver=opt.flow_solver, unconfined=opt.unconfined,
                               # without the seepage force the skeleton does not feel p: nothing to split
                               fixed_stress=(mechanics is not None and mechanics.seepage_force
-                                            and opt.split == "fixed-stress"))
+                                            and opt.split == "fixed-stress"),
+                              permeability_factor=permeability_factor)
+        self._permeability_factor = permeability_factor
         self.mechanics = None
         if mechanics is not None:
             from .mechanics import SkeletonMechanics
@@ -264,17 +309,22 @@ class SuffusionModel:
                 solver = "lu" if cells < AUTO_LU_CELLS else "gmres"
             par = (pset.require_mechanics() if len(self.zones) == 1
                    else [(material.pset.require_mechanics(), cells) for cells, material, _ in self.zones])
+            self._cell_attraction = zone_values(lambda s: s.require_mechanics().attraction)
             # the saturated weight follows the erosion: phi and c are the coupling's Functions
             weight = (((1.0 - self.phi) * phys.rho_s + self.phi * self.flow.rho_bar) * self.flow.g_vec
                       if mechanics.self_weight else None)
             self.mechanics = SkeletonMechanics(
                 domain, par, mechanics.bcs, e0, fc0, mechanics.initial_stress,
                 degree=mechanics.degree, quadrature_degree=mechanics.quadrature_degree,
-                pore_pressure=self.flow.p, seepage_force=mechanics.seepage_force, solver=solver,
-                body_force=weight, **(mechanics.solver_options or {}))
+                # above a free surface the soil is not saturated: its (negative) capillary pressure
+                # is left out of the effective stress (Bishop's chi = 0), theory section 8
+                pore_pressure=self.flow.p if opt.unconfined is None else ufl.max_value(self.flow.p, 0.0),
+                seepage_force=mechanics.seepage_force, solver=solver,
+                body_force=weight, built=self.built, **(mechanics.solver_options or {}))
             if mechanics.equilibrate:  # with the pore pressure of t = 0
                 self.flow.set_time(0.0)
                 self.flow.solve()
+                self.flow.commit()  # that pressure is the initial state the first step starts from
                 self.mechanics.equilibrate(mechanics.equilibrate_increments)
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
@@ -419,6 +469,8 @@ class SuffusionModel:
             rates = law.rates(self.speed.x.array[cells], self.p_eff[cells], self.eta[cells], M_p, phi[cells],
                               fc[cells], self.phi0[cells], self.fc0[cells], m_e=m_old[cells])
             m_new[cells] = advance_mass_loss(m_old[cells], rates, dt)
+        if self.built is not None:  # what is not built yet does not erode
+            m_new = np.where(self.built, m_new, m_old)
         if self.options.unconfined is not None:
             # erosion where the soil is saturated, faded out with k_r across the capillary
             # transition: an on/off switch at h_p = 0 lets a cell flip between coupling
@@ -431,11 +483,25 @@ class SuffusionModel:
         return m_new, 1.0 - (self.coarse + fines) / J, fines / (self.coarse + fines)
 
     def _take_mechanics_state(self) -> None:
-        """p', q, eta and the volumetric strain per cell from the mechanics' current solution."""
+        """p', q, eta and the volumetric strain per cell from the mechanics' current solution;
+        eta = q/(p' + a), the stress ratio the skeleton's model sees (a the zone's attraction)."""
         self.p_eff, self.q_dev = self.mechanics.cell_invariants()
         self.p_eff = np.maximum(self.p_eff, 1.0)  # a cohesionless point at p' = 0 has failed anyway
-        self.eta = self.q_dev / self.p_eff
+        self.eta = self.q_dev / (self.p_eff + self._cell_attraction)
         self.volumetric_strain = self.mechanics.cell_volumetric_strain()
+
+    def _build_due_lifts(self) -> None:
+        """Staged construction: build the lifts whose start has come (between steps)."""
+        for start, _, cells in self.construction.lifts:
+            cells = np.asarray(cells, dtype=bool)
+            if start > self.t * (1 + 1e-12) + 1e-12:
+                break
+            # decided on every rank alike: a rank may hold no cell of the lift
+            if not self.domain.comm.allreduce(bool(np.all(self.built[cells])), op=MPI.LAND):
+                self.mechanics.build(cells, self.construction.placement_stress)
+                self.built |= cells
+                self._permeability_factor.x.array[cells] = 1.0
+                self._take_mechanics_state()
 
     def _attempt(self, dt: float):
         if self.mechanics is None:
@@ -444,6 +510,8 @@ class SuffusionModel:
             return result + (0, 0.0, 0)
         opt = self.options
         self.mechanics.set_time(self.t + dt)
+        if self.construction is not None:
+            self.mechanics.set_weight_factors(self.construction.weight_factors(self.t + dt, self.built))
         previous = None
         newton = iterations = linear = 0
         timers = {}
@@ -525,9 +593,10 @@ class SuffusionModel:
         return float(max(highs[2] / p_scale, highs[3], highs[4] / strain_scale))
 
     def _check_soil_failure(self) -> None:
-        """Raise SoilFailure when some cell's stress ratio has reached its peak ratio M_p."""
+        """Raise SoilFailure when some cell's stress ratio has reached its peak ratio M_p (both
+        at p' + the zone's attraction, as the skeleton's model sees them)."""
         phi = self.phi.x.array
-        M_p = erosion_peak_ratio(self.pset, phi / (1.0 - phi), self.p_eff, self.fc.x.array)
+        M_p = erosion_peak_ratio(self.pset, phi / (1.0 - phi), self.p_eff + self._cell_attraction, self.fc.x.array)
         failed = bool(np.any(self.eta[: self.n_owned] >= M_p[: self.n_owned]))
         if self.domain.comm.allreduce(failed, op=MPI.LOR):
             raise SoilFailure(f"eta reached M_p at t = {self.t:g} s: erosion weakened the soil to failure")
@@ -625,6 +694,8 @@ class SuffusionModel:
     def step(self, dt_limit: float = math.inf) -> StepReport:
         """Advance by one accepted step of at most ``dt_limit``; rejections halve dt."""
         opt = self.options
+        if self.construction is not None:
+            self._build_due_lifts()
         self.m_e_committed = self.m_e.x.array.copy()
         self.fc_committed = self.fc.x.array.copy()
         dt = min(self.dt, dt_limit, opt.dt_max)
@@ -753,6 +824,9 @@ class SuffusionModel:
             self.transport.load_checkpoint_fields(fields)
         if self.mechanics is not None:
             self.mechanics.load_checkpoint_fields(fields)
+            if self.built is not None:
+                self.built = self.mechanics.built_cells.x.array > 0.5
+                self._permeability_factor.x.array[:] = np.where(self.built, 1.0, UNBUILT_PERMEABILITY)
             self._take_mechanics_state()
         self.t, self.dt = float(scalars["t"]), float(scalars["dt"])
         self.outflow_cumulative = float(scalars["outflow_cumulative"])

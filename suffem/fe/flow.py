@@ -134,10 +134,13 @@ class DarcyFlow:
 
     def __init__(self, domain: Domain, fluid: FluidProperties, phi, c, bcs: list[FlowBC],
                  degree: int = 1, source=None, solver: str = "auto", rtol: float = 1e-12,
-                 unconfined: UnconfinedSeepage | None = None, fixed_stress: bool = False):
+                 unconfined: UnconfinedSeepage | None = None, fixed_stress: bool = False,
+                 permeability_factor=None):
         """fixed_stress: add the fixed-stress term beta/dt (p - p_iterate) of the flow-mechanics
         split (``fixed_stress_coefficient`` beta = b^2/K_dr per cell [1/Pa] and ``p_iterate``, the
-        last iterate's pressure, are set by the coupling; theory section 8)."""
+        last iterate's pressure, are set by the coupling; theory section 8).
+        permeability_factor: a DG0 Function multiplying k (staged construction: what is not built
+        yet lets no water through), or None."""
         if int(degree) != degree or degree < 1:
             raise SuffemInputError(f"flow.pressure_degree: must be an integer >= 1 (got {degree!r})")
         seen = set()
@@ -178,6 +181,8 @@ class DarcyFlow:
         ops = ufl_ops()
         self.rho_bar = suspension_density(c, fluid.rho_s, fluid.rho_f)
         self.permeability = fluid.k0 * kozeny_carman_factor(phi, fluid.phi_ref, ops)
+        if permeability_factor is not None:
+            self.permeability = permeability_factor * self.permeability
         self.unconfined = unconfined
         self.V0 = compat.function_space(mesh, "DG", 0)
         self.saturated = np.ones(compat.num_local_cells(mesh), dtype=bool)  # cells with h_p >= 0

@@ -68,11 +68,14 @@ from petsc4py import PETSc
 from ..constitutive import (
     IDENTITY,
     MaterialState,
+    ReturnInfo,
     bulk_modulus,
+    elastic_stiffness,
     invariants,
     plastic_shear_strain_at,
+    shifted,
     step_moduli,
-    stress_update,
+    stress_update_with_attraction,
 )
 from ..errors import SuffemInputError
 from ..parameters import CriticalStateParameters
@@ -80,7 +83,7 @@ from . import compat
 from .domain import Domain
 from .petsc_support import has_hypre, has_mumps
 
-BC_KINDS = ("pressure", "traction", "fixed", "roller", "displacement")
+BC_KINDS = ("pressure", "traction", "water", "fixed", "roller", "displacement")
 DIRICHLET_KINDS = ("fixed", "roller", "displacement")
 SOLVERS = ("lu", "gmres")
 AMG_TYPES = ("auto", "hypre", "gamg", "lu")  # preconditioner of "gmres"; auto: see _make_solver
@@ -96,6 +99,7 @@ RIGID_MODE_NAMES = {
 # after STALL_ITERATIONS, restarts its linear solver (fresh AMG hierarchy, no Krylov guesses)
 STALL_ITERATIONS, STALL_WINDOW, STALL_REDUCTION = 6, 3, 0.1
 MAX_BACKTRACKS = 4  # halvings of a Newton correction whose return mapping fails somewhere
+GHOST_STIFFNESS = 1e-6  # a cell not built yet (staged construction): of the set's K0, G0 [-]
 PLANE_TOLERANCE = 1e-8  # relative spread of a roller group along its axis (times the domain size)
 
 
@@ -104,8 +108,11 @@ class MechanicsBC:
     """One boundary condition of kind ``kind`` (BC_KINDS) on the facet group ``boundary``.
 
     value: "pressure" a float [Pa] (compressive, along -n) or a callable of time t [s];
-           "traction" a vector [Pa] or a callable of t returning one; "displacement" a float [m]
-           or a callable of t; none for "fixed" and "roller" (zero).
+           "traction" a vector [Pa] or a callable of t returning one; "water" the level [m] of
+           the water standing on the group (a reservoir): the hydrostatic pressure
+           unit_weight (level - z) where the face lies below it, none above; "displacement" a
+           float [m] or a callable of t; none for "fixed" and "roller" (zero).
+    unit_weight: "water": rho_f g of the water [N/m3].
     axis:  the coordinate (0, 1, 2) of "roller" (normal to its plane) and "displacement".
     point: for "fixed", "roller", "displacement": apply only at the group's node nearest this point
            (coordinates [m]), to pin rigid-body modes.
@@ -116,6 +123,7 @@ class MechanicsBC:
     value: object = None
     axis: int | None = None
     point: tuple | None = None
+    unit_weight: float = 9810.0
 
     def value_at(self, t: float):
         """The value at time t: a float, or an array for "traction"; 0 for "fixed" and "roller"."""
@@ -214,7 +222,7 @@ def validate_bcs(domain: Domain, bcs) -> None:
             point = np.asarray(bc.point, dtype=float).ravel()
             if point.size != gdim or not np.all(np.isfinite(point)):
                 _fail(bc, f"point must be {gdim} finite coordinates [m] (got {bc.point!r})")
-        if bc.kind in ("pressure", "displacement", "traction"):
+        if bc.kind in ("pressure", "displacement", "traction", "water"):
             if bc.value is None:
                 _fail(bc, f"kind {bc.kind!r} needs a value")
             try:
@@ -286,6 +294,10 @@ class SkeletonMechanics:
     Newton residual, 1e-10), max_iterations (25). Why these defaults: :meth:`_make_solver`
     and benchmarks/README.md.
 
+    built: staged construction (:meth:`build`): a boolean per cell (DG0 order), the cells built
+    at the start; the others are not there yet: a linear material GHOST_STIFFNESS times the soil's
+    elastic stiffness, no weight, no pore pressure, until they are built. None: all built.
+
     Points and cells: N = n_cells x n_qp points in cell-major order over the local cells (owned
     first, then ghosts); per-cell arrays in and out are in DG0 dof order (self.V0).
     """
@@ -294,7 +306,7 @@ class SkeletonMechanics:
                  degree: int = 2, quadrature_degree: int = 2, pore_pressure=None, seepage_force: bool = True,
                  body_force=None, solver: str = "lu", rtol: float = 1e-10, max_iterations: int = 25,
                  linear_rtol: float = 1e-6, amg: str = "auto", petsc_options: dict | None = None,
-                 pc_reuse: str = "lagged", krylov_guess: bool = True):
+                 pc_reuse: str = "lagged", krylov_guess: bool = True, built=None):
         _check_option("degree", isinstance(degree, (int, np.integer)) and degree >= 1, "an integer >= 1", degree)
         _check_option("quadrature_degree", isinstance(quadrature_degree, (int, np.integer))
                       and quadrature_degree >= 1, "an integer >= 1", quadrature_degree)
@@ -340,6 +352,8 @@ class SkeletonMechanics:
 
         # ---- the material state
         self._zones = self._point_zones(par)
+        self._attraction = self._by_zone(lambda par, _, x: np.full(x.shape, par.attraction), None,
+                                         np.zeros(self.n_points))
         e_pts = self._per_point("e", e)
         fc_pts = self._per_point("fc", fc)
         self._check_e_fc(e_pts, fc_pts)
@@ -350,12 +364,15 @@ class SkeletonMechanics:
         # skeleton takes at constant stress when erosion raises e (Eq. 19's -p'/K^2 dK term)
         self._e_reference = self._state.e.copy()
         self._fc_reference = self._state.fc.copy()  # and its fines content: restore() goes back to both
+        self._e_initial = e_pts.copy()  # what a cell built later starts with (staged construction)
+        self._eps_built = np.zeros((self.n_points, MANDEL))  # the strain at which each point was built
         self._eps_softening = None
         self._trial = None  # (state, strain, info) of the last converged solve, until commit
         # per cell: K_dr of the last converged solve's tangent [Pa], and of the committed one's
         self._drained_bulk = self._drained_bulk_committed = None
         self.last_info = None  # ReturnInfo of the last return mapping
         self._scatter(self._state.sigma, None)
+        self._staged(par, built)
 
         # ---- forms, compiled once
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
@@ -369,11 +386,13 @@ class SkeletonMechanics:
             pore_pressure = dolfinx.fem.Constant(mesh, PETSc.ScalarType(float(pore_pressure)))
         self.pore_pressure, self.seepage_force = pore_pressure, bool(seepage_force)
         if pore_pressure is not None and seepage_force:
-            f_int -= pore_pressure * ufl.div(v) * dx
+            # staged: the water pressure acts in the cells built only
+            f_int -= (pore_pressure if self._ghost is None else self.built_cells * pore_pressure) * ufl.div(v) * dx
         f_ext = []
         self.body_force = self._body_force(body_force)
         if self.body_force is not None:
-            f_ext.append(ufl.dot(self.body_force, v) * dx)
+            weight = self.body_force if self._ghost is None else self.weight_factor * self.body_force
+            f_ext.append(ufl.dot(weight, v) * dx)
         n = ufl.FacetNormal(mesh)
         self._neumann = []  # (bc, Constant)
         for bc in self.bcs:
@@ -383,6 +402,10 @@ class SkeletonMechanics:
             elif bc.kind == "traction":
                 const = dolfinx.fem.Constant(mesh, np.zeros(self.gdim, dtype=PETSc.ScalarType))
                 f_ext.append(ufl.dot(const, v) * ds(domain.facet_id(bc.boundary)))
+            elif bc.kind == "water":  # the water's total stress on the face: -p n, p = gamma_w (level - z)+
+                const = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+                depth = ufl.max_value(const - domain.elevation(), 0.0)
+                f_ext.append(-bc.unit_weight * depth * ufl.dot(n, v) * ds(domain.facet_id(bc.boundary)))
             else:
                 continue
             self._neumann.append((bc, const))
@@ -516,10 +539,11 @@ class SkeletonMechanics:
         state = MaterialState(sigma=sigma0, eps_dp=np.zeros(self.n_points), e=e_pts, fc=fc_pts,
                               eps_p=np.zeros((self.n_points, MANDEL)))
         p, q, _ = invariants(sigma0)
+        p = p + self._attraction  # what the model sees (the set's attraction, 0 by default)
         self._require(bool(np.all(p > 0.0)),
                       f"mechanics initial_stress: the mean effective stress p' must be > 0 at every point "
                       f"(tension positive Mandel: trace < 0); min p' = {p.min() if p.size else 0.0:.6g} Pa")
-        _, _, k_p, M_p, _ = self._by_zone(lambda par, state: step_moduli(state, par), state)
+        _, _, k_p, M_p, _ = self._moduli(state)
         eta = q / p
         k = int(np.argmax(eta / M_p)) if p.size else None
         example = "" if k is None else f" (e.g. q/p' = {eta[k]:.4g} >= M_p = {M_p[k]:.4g})"
@@ -774,7 +798,7 @@ class SkeletonMechanics:
         """
         e_pts, fc_pts = self._per_point("e", e_cell), self._per_point("fc", fc_cell)
         self._check_e_fc(e_pts, fc_pts)
-        p = invariants(self._state.sigma)[0]
+        p = invariants(self._state.sigma)[0] + self._attraction
 
         def compliance(e):  # 1/K(e, p') [1/Pa], zone by zone
             return 1.0 / self._by_zone(lambda par, _, e, p: bulk_modulus(e, p, par), None, e, p)
@@ -980,10 +1004,14 @@ class SkeletonMechanics:
         tic = time.perf_counter()
         d_eps = self._eps_trial - self._eps_committed
         mechanical = d_eps if self._eps_softening is None else d_eps - self._eps_softening
-        state, tangent, info = self._by_zone(lambda par, state, d_eps: stress_update(state, d_eps, par),
-                                             self._state, mechanical)
-        # e follows the whole volumetric strain, the softening part included (Eq. 20)
-        state = state._replace(e=self._state.e + (1.0 + self._state.e) * (d_eps[:, 0] + d_eps[:, 1] + d_eps[:, 2]))
+        if self._ghost is None:
+            state, tangent, info = self._by_zone(
+                lambda par, state, d_eps: stress_update_with_attraction(state, d_eps, par), self._state, mechanical)
+        else:
+            state, tangent, info = self._staged_update(mechanical)
+        # e follows the whole volumetric strain, the softening part included (Eq. 20); not built: kept
+        e = self._state.e + (1.0 + self._state.e) * (d_eps[:, 0] + d_eps[:, 1] + d_eps[:, 2])
+        state = state._replace(e=e if self._ghost is None else np.where(self._ghost, self._state.e, e))
         sec["return_mapping"] += time.perf_counter() - tic
         self.last_info = info
         n_failed = self.comm.allreduce(int(np.count_nonzero(info.failed[: self.n_owned_points])), op=MPI.SUM)
@@ -1023,6 +1051,77 @@ class SkeletonMechanics:
         self._u_committed = self.u.x.array.copy()
         self._trial = None
 
+    # ------------------------------------------------------------ staged construction
+    def _staged(self, par, built) -> None:
+        """Set up the cells not built yet (``built`` a boolean per cell, DG0 order, or None)."""
+        self._ghost = self.built_cells = self.weight_factor = None
+        if built is None:
+            return
+        built = np.asarray(built, dtype=bool)
+        self._require(built.shape == (self.n_cells,), f"mechanics built: one value per local cell "
+                                                      f"({self.n_cells}, DG0 order); got shape {built.shape}")
+        self.built_cells = dolfinx.fem.Function(self.V0, name="built")
+        self.weight_factor = dolfinx.fem.Function(self.V0, name="weight_factor")
+        self.built_cells.x.array[:] = built
+        self.weight_factor.x.array[:] = built
+        self._ghost = self._per_point("built", built.astype(float)) < 0.5
+        first = self._zones[0][0]
+        self._ghost_stiffness = elastic_stiffness(GHOST_STIFFNESS * first.K0, GHOST_STIFFNESS * first.G0)
+        # what is not built carries no stress: not the initial stress of the ground it replaces
+        sigma = self._state.sigma.copy()
+        sigma[self._ghost] = 0.0
+        self._state = self._state._replace(sigma=sigma)
+        self._scatter(self._state.sigma, None)
+
+    def build(self, cells, placement_stress: float) -> None:
+        """Build the cells marked in ``cells`` (a boolean per cell, DG0 order): from the next solve
+        on they carry the critical-state model, unstrained at the current (committed) strain,
+        under an isotropic effective stress ``placement_stress`` [Pa] (> 0: a cohesionless skeleton
+        has no stiffness at p' = 0), with their initial void ratio, and their weight as
+        :meth:`set_weight_factors` ramps it in. Call between steps."""
+        new = self._ghost & (self._per_point("build", np.asarray(cells, dtype=float)) > 0.5)
+        sigma = self._state.sigma.copy()
+        sigma[new] = -placement_stress * np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+        zeros = np.zeros_like
+        self._state = self._state._replace(
+            sigma=sigma, eps_dp=np.where(new, 0.0, self._state.eps_dp), e=np.where(new, self._e_initial, self._state.e),
+            eps_p=np.where(new[:, None], zeros(self._state.eps_p), self._state.eps_p))
+        self._e_reference = np.where(new, self._e_initial, self._e_reference)
+        self._eps_built[new] = self._eps_committed[new]  # its strains count from now
+        self._ghost = self._ghost & ~new
+        self.built_cells.x.array[:] = np.maximum(self.built_cells.x.array, np.asarray(cells, dtype=float))
+        self._drained_bulk = self._drained_bulk_committed = None
+        self._trial = None
+        self._scatter(self._state.sigma, None)
+
+    def set_weight_factors(self, factors) -> None:
+        """The share of its weight each cell carries (DG0 order, 0 to 1): 1 once built, ramped
+        while a lift is placed, 0 before."""
+        self.weight_factor.x.array[:] = factors
+
+    def _staged_update(self, mechanical):
+        """The stress update of the built points; the points not built are a linear material of
+        GHOST_STIFFNESS times the soil's elastic stiffness, their state otherwise kept."""
+        built = np.nonzero(~self._ghost)[0]
+        state = MaterialState(*(f.copy() for f in self._state))
+        state.sigma[self._ghost] += mechanical[self._ghost] @ self._ghost_stiffness.T
+        tangent = np.broadcast_to(self._ghost_stiffness, (self.n_points, MANDEL, MANDEL)).copy()
+        n = self.n_points
+        info = ReturnInfo(plastic=np.zeros(n, bool), failed=np.zeros(n, bool), iterations=np.zeros(n, int),
+                          dgamma=np.zeros(n), dilatancy=np.zeros(n), M_p=np.ones(n), M_pt=np.ones(n))
+        for par, pts in self._zones:
+            idx = built if pts is None else np.intersect1d(pts, built, assume_unique=True)
+            if idx.size == 0:
+                continue
+            sub, sub_tangent, sub_info = stress_update_with_attraction(
+                MaterialState(*(f[idx] for f in self._state)), mechanical[idx], par)
+            for whole, part in zip(state, sub):
+                whole[idx] = part
+            tangent[idx] = sub_tangent
+            for whole, part in zip(info, sub_info):
+                whole[idx] = part
+        return state, tangent, info
+
     def checkpoint_layouts(self) -> dict:
         """The layouts of the mechanics' fields for suffem.fe.checkpoint: the displacement's nodes
         and the quadrature points."""
@@ -1041,7 +1140,10 @@ class SkeletonMechanics:
                 "plastic_shear_strain": ("points", state.eps_dp), "void_ratio": ("points", state.e),
                 "fines_content": ("points", state.fc), "plastic_strain": ("points", state.eps_p),
                 "strain": ("points", self._eps_committed),
-                "drained_bulk_modulus": ("cells", self.cell_drained_bulk_modulus())}
+                "drained_bulk_modulus": ("cells", self.cell_drained_bulk_modulus()),
+                **({} if self._ghost is None else {"built": ("cells", self.built_cells.x.array),
+                                                   "weight_factor": ("cells", self.weight_factor.x.array),
+                                                   "strain_at_building": ("points", self._eps_built)})}
 
     def load_checkpoint_fields(self, fields: dict) -> None:
         """Set the committed state written by ``checkpoint_fields``."""
@@ -1055,6 +1157,11 @@ class SkeletonMechanics:
         self._trial = None
         self._corrections, self._previous_corrections = [], []
         self._drained_bulk = self._drained_bulk_committed = np.array(fields["drained_bulk_modulus"])
+        if self._ghost is not None:
+            self.built_cells.x.array[:] = fields["built"]
+            self.weight_factor.x.array[:] = fields["weight_factor"]
+            self._ghost = self._per_point("built", self.built_cells.x.array) < 0.5
+            self._eps_built = np.array(fields["strain_at_building"])
         self._scatter(self._state.sigma, None)
 
     def equilibrate(self, increments: int = 1, min_share: float = 1.0 / 256) -> list:
@@ -1153,9 +1260,13 @@ class SkeletonMechanics:
         return self._to_dg0(p), self._to_dg0(q)
 
     def cell_volumetric_strain(self) -> np.ndarray:
-        """tr(eps) per cell (tension positive, cell mean, from u = 0) of the last converged
-        solve, else the committed one; DG0 order [-]."""
-        eps = self._cell_mean(self._latest()[1])
+        """tr(eps) per cell (tension positive, cell mean, from u = 0 or from when the cell was
+        built; 0 where it is not built yet) of the last converged solve, else the committed one;
+        DG0 order [-]."""
+        eps = self._latest()[1] - self._eps_built
+        if self._ghost is not None:
+            eps = np.where(self._ghost[:, None], 0.0, eps)
+        eps = self._cell_mean(eps)
         return self._to_dg0(eps[:, 0] + eps[:, 1] + eps[:, 2])
 
     def cell_drained_bulk_modulus(self) -> np.ndarray:
@@ -1171,8 +1282,13 @@ class SkeletonMechanics:
 
     def _elastic_drained_bulk(self) -> np.ndarray:
         """K + 2G (1/d - 1/3) at the points, of the committed state [Pa]."""
-        K, G, *_ = self._by_zone(lambda par, state: step_moduli(state, par), self._state)
+        K, G, *_ = self._moduli(self._state)
         return K + 2.0 * G * (1.0 / self.gdim - 1.0 / 3.0)
+
+    def _moduli(self, state):
+        """(K, G, k_p, M_p, M_pt) of ``state`` at the points, zone by zone, as the model sees it
+        (at p' + the zone's attraction)."""
+        return self._by_zone(lambda par, state: step_moduli(shifted(state, par.attraction), par), state)
 
     def _tangent_bulk_modulus(self, tangent) -> np.ndarray:
         """Per cell (DG0 order) the volumetric part of a consistent tangent (N, 6, 6) [Pa]."""

@@ -16,7 +16,7 @@ from mpi4py import MPI
 from ..errors import SuffemInputError
 from ..random_fields import gaussian_random_field
 from ..scene import make_schedule
-from .coupling import CouplingOptions, Material, MechanicsSetup, SuffusionModel
+from .coupling import Construction, CouplingOptions, Material, MechanicsSetup, SuffusionModel
 from .flow import FlowBC, UnconfinedSeepage
 from .stress import GeostaticStress, UniformStress
 
@@ -174,9 +174,30 @@ def build_model(scene: dict, domain, equilibrate: bool = True) -> SuffusionModel
     names = list(scene["materials"])
     zone_of_cell = domain.cell_zones(V0, names) if materials is not None else np.zeros(points.shape[0], dtype=int)
     e0, fc0 = _initial_fields(scene, points, np.maximum(zone_of_cell, 0), names)
+    if mechanics is not None and scene["construction"]["lifts"]:
+        mechanics.construction = _construction(scene, domain, points, zone_of_cell, names)
     stress = None if mechanics is not None else _stress(scene, domain, pset)
     return SuffusionModel(domain, single, bcs, stress, options, e0=e0, fc0=fc0, mechanics=mechanics,
                           materials=materials)
+
+
+def _construction(scene, domain, points, zone_of_cell, names) -> Construction:
+    """The lifts of [construction]: the cells of its zones in each band of elevation up to a
+    lift's top (the first band from below), built one after the other."""
+    cfg = scene["construction"]
+    elevation = points[:, domain.gdim - 1]
+    in_zones = np.isin(zone_of_cell, [names.index(z) for z in cfg["zones"]])
+    highest = domain.comm.allreduce(float(np.max(elevation[in_zones], initial=-math.inf)), op=MPI.MAX)
+    top = cfg["lifts"][-1][2]
+    if highest > top:
+        raise SuffemInputError(f"construction.lift_tops_m: the zones {', '.join(cfg['zones'])} have cells up to "
+                               f"y = {highest:.4g} m, above the last lift's top ({top:g} m); add lifts up to the top")
+    lifts, below = [], -math.inf
+    for start, duration, lift_top in cfg["lifts"]:
+        cells = in_zones & (elevation > below) & (elevation <= lift_top)
+        lifts.append((start, duration, cells))
+        below = lift_top
+    return Construction(lifts, placement_stress=1e3 * cfg["placement_stress_kPa"])
 
 
 def _fluid_weight(scene) -> float:
@@ -199,8 +220,11 @@ def _mechanics_setup(scene, domain, pset) -> MechanicsSetup:
             value = 1e3 * bc["value_kPa"]
         elif bc["kind"] == "displacement":
             value = bc["value_m"]
+        elif bc["kind"] == "water":  # the level [m], constant or a schedule's
+            value = _time_function(scene, {"schedule": bc["schedule"], "value": bc["level_m"]})
         point = None if bc["point"] is None else tuple(bc["point"])
-        bcs.append(MechanicsBC(bc["group"], bc["kind"], value, axis=bc["axis"], point=point))
+        bcs.append(MechanicsBC(bc["group"], bc["kind"], value, axis=bc["axis"], point=point,
+                               unit_weight=_fluid_weight(scene)))
     if cfg["initial_stress"]["kind"] == "geostatic":
         initial = _stress(scene, domain, pset, kind="geostatic")
     else:

@@ -139,7 +139,8 @@ class SceneRun:
                                  t_start=model.t, steps=self.steps)
         if self.stop is not None:
             model.stop_check = self.stop.check
-        breakpoints = sorted(set(schedule_breakpoints(scene)) | set(self.frames))
+        construction = model.construction.times() if model.construction is not None else []
+        breakpoints = sorted(set(schedule_breakpoints(scene)) | set(self.frames) | set(construction))
         try:
             model.run(t_end, on_step=self._on_step, breakpoints=breakpoints)
         except BaseException as err:

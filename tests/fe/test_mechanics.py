@@ -383,7 +383,7 @@ def test_plane_strain_rectangle_matches_a_point_computation(par):
 
 # ---------------------------------------------------------------- 4. bad input
 @pytest.mark.parametrize("bcs, words", [
-    ([MechanicsBC("x0", "clamped")], ["'x0'", "'clamped'", "pressure, traction, fixed, roller, displacement"]),
+    ([MechanicsBC("x0", "clamped")], ["'x0'", "'clamped'", "pressure, traction, water, fixed, roller, displacement"]),
     ([MechanicsBC("base", "fixed")], ["'base'", "no such facet group", "x0, x1"]),
     ([MechanicsBC("x0", "roller")], ["'x0'", "'roller' needs axis"]),
     ([MechanicsBC("x0", "roller", axis=3)], ["'x0'", "axis must be one of 0, 1, 2"]),
