@@ -82,7 +82,7 @@ def _read_scene_on_every_rank(path, comm):
     """The scene, read by every rank, which must all have been given the same file."""
     import hashlib
 
-    from .lifecycle import agree
+    from .lifecycle import agree, everywhere
     from .scene import read_scene
 
     scene = agree(comm, read_scene, path)
@@ -90,9 +90,8 @@ def _read_scene_on_every_rank(path, comm):
     given = comm.allgather((str(path), digest))
     if len({d for _, d in given}) > 1:
         names = ", ".join(f"rank {rank}: {name}" for rank, (name, _) in enumerate(given))
-        err = SuffemInputError(f"the ranks were given different scenes ({names}); give every rank the same file")
-        err.collective = True
-        raise err
+        raise everywhere(SuffemInputError(f"the ranks were given different scenes ({names}); give every rank the "
+                                          f"same file"))
     return scene
 
 
@@ -114,7 +113,7 @@ def _run(args) -> int:
     from mpi4py import MPI
 
     from .fe.scene_run import run_scene
-    from .lifecycle import StopSignals, prepare_error_agreement
+    from .lifecycle import EXIT_SOIL_FAILED, StopSignals, prepare_error_agreement
 
     comm = MPI.COMM_WORLD
     prepare_error_agreement()
@@ -129,7 +128,7 @@ def _run(args) -> int:
     with StopSignals(comm, stream=stream) as stop:
         summary = run_scene(scene, comm, out=args.out, stream=stream, restart=args.restart,
                             overwrite=args.overwrite, stop=stop)
-    return 1 if summary["failure"] and args.fail_on_failure else 0
+    return EXIT_SOIL_FAILED if summary["failure"] and args.fail_on_failure else 0
 
 
 # ---------------------------------------------------------------- plot

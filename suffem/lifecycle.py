@@ -55,6 +55,12 @@ def signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
+def everywhere(err: Exception) -> Exception:
+    """Mark ``err`` as raised on every rank alike (decided on data all ranks hold); returns it."""
+    err.collective = True
+    return err
+
+
 def is_collective(err: BaseException) -> bool:
     """True when ``err`` is raised on every rank at the same point (see ``agree``)."""
     return bool(getattr(err, "collective", False))
@@ -103,8 +109,7 @@ def agree(comm, action, *args, wrap=None, **kwargs):
         result, failure = None, err
     if comm is None or comm.size == 1:
         if failure is not None:
-            failure.collective = True
-            raise failure
+            raise everywhere(failure)
         return result
     outcomes = comm.allgather(None if failure is None else describe_error(failure))
     failed = [rank for rank, outcome in enumerate(outcomes) if outcome is not None]
@@ -115,8 +120,7 @@ def agree(comm, action, *args, wrap=None, **kwargs):
         message = f"on rank {failed[0]} of {comm.size}: {message}"
     if not (failure is not None and comm.rank == failed[0] == 0):  # rank 0's own error keeps its traceback
         failure = error_from_code(code, message)
-    failure.collective = True
-    raise failure
+    raise everywhere(failure)
 
 
 class SuffemInternalError(RuntimeError):
@@ -282,7 +286,7 @@ class OutputFolder:
     def claim(self) -> "OutputFolder":
         paths = [str(self.path.resolve())] if self.comm is None else self.comm.allgather(str(self.path.resolve()))
         if len(set(paths)) > 1:
-            raise _collective(SuffemInputError(
+            raise everywhere(SuffemInputError(
                 f"output folder: the ranks were given different folders ({', '.join(sorted(set(paths)))}); "
                 f"give every rank the same --out"))
         try:
@@ -368,9 +372,6 @@ class OutputFolder:
         probe.unlink()
 
 
-def _collective(err: Exception) -> Exception:
-    err.collective = True
-    return err
 
 
 def output_failure(what, folder=None):

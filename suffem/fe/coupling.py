@@ -437,9 +437,9 @@ class SuffusionModel:
 
     def water_balance_error(self) -> float:
         """(outflow through all groups - sources + storage rate) of the last pressure solve, over
-        the largest discharge of the run so far [-]: round-off without mechanics; with it the skeleton's -div v_s is a
-        source, and what remains is the fixed-stress term of the split, which vanishes with the
-        stagger residual."""
+        the largest discharge of the run so far [-]: round-off without mechanics; with it the
+        skeleton's -div v_s is a source, and what remains is the fixed-stress term of the split,
+        which vanishes with the stagger residual."""
         discharge = self.discharge or {}
         scale = max([self.discharge_scale] + [abs(v) for v in discharge.values()])
         return (sum(discharge.values()) - self.water_gain) / scale if scale > 0 else 0.0
@@ -518,7 +518,7 @@ class SuffusionModel:
         stagger_residual = math.inf
         # the fixed-stress iteration is a fixed-point map of the pressure from its second pass on
         # (p -> the skeleton of p -> the flow with it); Anderson mixing of that map (Both et al.
-        # 2019) takes 4-6 passes where the plain one takes 11-30 (theory section 8)
+        # 2019) takes 6-8 passes on the Terzaghi column where the plain one takes 10-12 (theory section 8)
         mixer = None
         if self.flow.p_iterate is not None and opt.stagger_acceleration > 0:
             mixer = AndersonMixing(self.domain.comm, self.flow.V.dofmap.index_map.size_local,

@@ -25,8 +25,8 @@ from mpi4py import MPI
 
 from .. import __version__
 from ..errors import SuffemComputationError, SuffemInputError
-from ..lifecycle import (OutputError, OutputFolder, RunInterrupted, agree, describe_error, is_collective,
-                         output_failure, signal_name)
+from ..lifecycle import (OutputError, OutputFolder, RunInterrupted, agree, describe_error, everywhere,
+                         is_collective, output_failure, signal_name)
 from ..scene import schedule_breakpoints
 from .checkpoint import read_checkpoint_fields, read_checkpoint_header, write_checkpoint
 from .output import IntegralsCsv, XdmfSeries, resume_integrals_csv, trim_xdmf
@@ -206,15 +206,15 @@ class SceneRun:
         then = meta["scene"]
         changed = sorted(k for k in set(now) | set(then) if now.get(k) != then.get(k))
         if changed:
-            raise _everywhere(SuffemInputError(
+            raise everywhere(SuffemInputError(
                 f"--restart: the scene differs from the one {path} was written with, in "
                 f"[{'], ['.join(changed)}]; a restart may change only {', '.join(RESTART_MAY_CHANGE)}"))
         t, t_end = scalars["model"]["t"], self.scene["time"]["end_s"]
         if scalars["model"]["failure"] is not None:
-            raise _everywhere(SuffemInputError(f"--restart: the run ended when the soil failed at "
+            raise everywhere(SuffemInputError(f"--restart: the run ended when the soil failed at "
                                                f"t = {scalars['model']['failure']['time']:g} s; nothing to continue"))
         if t >= t_end * (1 - 1e-12):
-            raise _everywhere(SuffemInputError(f"--restart: the checkpoint is at t = {t:g} s, the scene's end "
+            raise everywhere(SuffemInputError(f"--restart: the checkpoint is at t = {t:g} s, the scene's end "
                                                f"(time.end); raise time.end to continue the run"))
         return scalars, meta
 
@@ -384,12 +384,6 @@ class SceneRun:
             temporary.unlink(missing_ok=True)
             raise
         os.replace(temporary, path)
-
-
-def _everywhere(err: Exception) -> Exception:
-    """Mark an error that every rank raises alike (decided on data all ranks hold)."""
-    err.collective = True
-    return err
 
 
 def write_figures(model, rows, out: Path, title: str):
