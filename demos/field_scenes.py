@@ -54,7 +54,9 @@ def load_scene(name: str, coarse: bool = False, out: Path | None = None) -> dict
 
 def main(names=NAMES, coarse=False, out=Path(__file__).parent / "output", comm=MPI.COMM_WORLD, stream=print):
     """Run the scenes ``names``; returns {name: summary}."""
-    summaries = {name: run_scene(load_scene(name, coarse, Path(out)), comm, stream=stream) for name in names}
+    # a demo makes its outputs anew: the last run's results in its folders are replaced
+    summaries = {name: run_scene(load_scene(name, coarse, Path(out)), comm, stream=stream, overwrite=True)
+                 for name in names}
     if comm.rank == 0:
         stream(f"\n{'scene':20s} {'cells':>7s} {'steps':>6s} {'wall s':>7s} {'eroded %':>9s} {'fines bal':>9s} "
                f"{'water bal':>9s}")
