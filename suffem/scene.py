@@ -355,6 +355,12 @@ def _check_construction(scene, raw) -> None:
         raise SuffemInputError("construction.lift_tops_m: give the elevation of each lift's top [m], e.g. [2.0, 4.0]")
     if any(b <= a for a, b in zip(tops, tops[1:])):
         raise SuffemInputError(f"construction.lift_tops_m: must increase strictly (got {tops})")
+    if cfg["placement_stress_kPa"] == 0.0:
+        for zone in zones:
+            if not scene["materials"][zone]["pset"].mechanics.attraction > 0.0:
+                raise SuffemInputError(f"construction.placement_stress_kPa: 0 needs an attraction in every zone "
+                                       f"built (a cohesionless skeleton has no stiffness at p' = 0); zone {zone!r} "
+                                       f"has none: give placement_stress_kPa > 0 or \"mechanics.attraction\"")
     factor = si_factor(scene["time"]["unit"], "time", "time.unit")
     start, duration = cfg["start"] * factor, cfg["lift_duration"] * factor
     cfg["zones"] = zones

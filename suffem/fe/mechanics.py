@@ -370,6 +370,7 @@ class SkeletonMechanics:
         self._trial = None  # (state, strain, info) of the last converged solve, until commit
         # per cell: K_dr of the last converged solve's tangent [Pa], and of the committed one's
         self._drained_bulk = self._drained_bulk_committed = None
+        self._elastic_bulk = None  # per point: the elastic K_dr of the committed state, computed when needed
         self.last_info = None  # ReturnInfo of the last return mapping
         self._scatter(self._state.sigma, None)
         self._staged(par, built)
@@ -1047,6 +1048,7 @@ class SkeletonMechanics:
         self._state, self._eps_committed = state, eps
         self._e_reference, self._fc_reference = state.e.copy(), state.fc.copy()
         self._drained_bulk_committed = self._drained_bulk
+        self._elastic_bulk = None
         self._eps_softening = None
         self._u_committed = self.u.x.array.copy()
         self._trial = None
@@ -1071,13 +1073,14 @@ class SkeletonMechanics:
         sigma = self._state.sigma.copy()
         sigma[self._ghost] = 0.0
         self._state = self._state._replace(sigma=sigma)
+        self._elastic_bulk = None
         self._scatter(self._state.sigma, None)
 
     def build(self, cells, placement_stress: float) -> None:
         """Build the cells marked in ``cells`` (a boolean per cell, DG0 order): from the next solve
         on they carry the critical-state model, unstrained at the current (committed) strain,
-        under an isotropic effective stress ``placement_stress`` [Pa] (> 0: a cohesionless skeleton
-        has no stiffness at p' = 0), with their initial void ratio, and their weight as
+        under an isotropic effective stress ``placement_stress`` [Pa] (> 0 without an attraction: a
+        cohesionless skeleton has no stiffness at p' = 0), with their initial void ratio, and their weight as
         :meth:`set_weight_factors` ramps it in. Call between steps."""
         new = self._ghost & (self._per_point("build", np.asarray(cells, dtype=float)) > 0.5)
         sigma = self._state.sigma.copy()
@@ -1090,7 +1093,7 @@ class SkeletonMechanics:
         self._eps_built[new] = self._eps_committed[new]  # its strains count from now
         self._ghost = self._ghost & ~new
         self.built_cells.x.array[:] = np.maximum(self.built_cells.x.array, np.asarray(cells, dtype=float))
-        self._drained_bulk = self._drained_bulk_committed = None
+        self._drained_bulk = self._drained_bulk_committed = self._elastic_bulk = None
         self._trial = None
         self._scatter(self._state.sigma, None)
 
@@ -1157,6 +1160,7 @@ class SkeletonMechanics:
         self._trial = None
         self._corrections, self._previous_corrections = [], []
         self._drained_bulk = self._drained_bulk_committed = np.array(fields["drained_bulk_modulus"])
+        self._elastic_bulk = None
         if self._ghost is not None:
             self.built_cells.x.array[:] = fields["built"]
             self.weight_factor.x.array[:] = fields["weight_factor"]
@@ -1201,6 +1205,7 @@ class SkeletonMechanics:
                     f"released); the ground fails under its own weight, or the supports let it move freely")
         self._misfit_share = 0.0
         self._state = self._state._replace(e=e_initial)
+        self._elastic_bulk = None
         self._e_reference, self._fc_reference = e_initial.copy(), self._state.fc.copy()
         self._eps_committed = np.zeros_like(self._eps_committed)
         self.u.x.array[:] = 0.0
@@ -1281,9 +1286,12 @@ class SkeletonMechanics:
         return self._to_dg0(self._cell_mean(self._elastic_drained_bulk()))
 
     def _elastic_drained_bulk(self) -> np.ndarray:
-        """K + 2G (1/d - 1/3) at the points, of the committed state [Pa]."""
-        K, G, *_ = self._moduli(self._state)
-        return K + 2.0 * G * (1.0 / self.gdim - 1.0 / 3.0)
+        """K + 2G (1/d - 1/3) at the points, of the committed state [Pa]: computed once per
+        committed state (not at every converged solve, where it only floors the tangent's)."""
+        if self._elastic_bulk is None:
+            K, G, *_ = self._moduli(self._state)
+            self._elastic_bulk = K + 2.0 * G * (1.0 / self.gdim - 1.0 / 3.0)
+        return self._elastic_bulk
 
     def _moduli(self, state):
         """(K, G, k_p, M_p, M_pt) of ``state`` at the points, zone by zone, as the model sees it

@@ -143,6 +143,8 @@ def test_a_run_stopped_during_construction_restarts_to_the_same_answer(tmp_path)
      r"construction.lift_tops_m: must increase strictly \(got \[-1.0, -2.0\]\)"),
     ({"construction": {"zones": "layer_1"}},
      r"construction.lift_tops_m: give the elevation of each lift's top"),
+    ({"construction": {"zones": "layer_1", "lift_tops_m": [0.0], "placement_stress_kPa": 0.0}},
+     r"construction.placement_stress_kPa: 0 needs an attraction in every zone built .* zone 'layer_1' has none"),
 ])
 def test_a_construction_that_cannot_be_built_is_refused(change, message):
     with pytest.raises(SuffemInputError, match=message):
