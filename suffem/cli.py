@@ -117,7 +117,10 @@ def _run(args) -> int:
 
     comm = MPI.COMM_WORLD
     prepare_error_agreement()
-    logging.getLogger().setLevel(logging.WARNING)  # the JIT's INFO lines
+    # the JIT's INFO lines: setuptools puts the root logger back to INFO at every compilation, so
+    # a level is not enough; a filter on the root logger stays
+    logging.getLogger().setLevel(logging.WARNING)
+    logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
     scene = _read_scene_on_every_rank(args.scene, comm)
     _check_cost(scene, comm, force=args.force, directory=args.out)
     if not args.debug:

@@ -142,6 +142,11 @@ NEWTON_TOLERANCE = 1e-12  # relative residual of the local scalar equation
 NEWTON_MAX_ITERATIONS = 60  # bisection-safeguarded, so 60 always reaches round-off
 SCAN_POINTS = 65  # bracketing scan for the rare points whose residual does not change sign
 P_FLOOR_FRACTION = 1e-3  # p' floor (times p_at) in k_p = 3G/p', the same floor as the moduli
+# tangent of a point at the tension cut-off, times its elastic stiffness: the consistent tangent
+# there is 0 (the stress stays at the apex whatever the strain), which would leave a region that
+# has opened without stiffness; a small one keeps the global system regular and costs Newton a
+# contraction of about this factor per iteration at those points' degrees of freedom
+APEX_STIFFNESS_FRACTION = 1e-3
 
 
 # ---------------------------------------------------------------- Mandel helpers
@@ -235,8 +240,11 @@ class ReturnInfo(NamedTuple):
     """Diagnostics of one stress update (arrays over the N points).
 
     plastic    (N,) bool, the step was plastic (and succeeded)
-    failed     (N,) bool, no admissible return (p' <= 0 or no root): the state is left at the start
-               of the step and the tangent is elastic, so the caller can cut the step
+    failed     (N,) bool, no admissible return (p' <= 0 or no root, and no tension cut-off; or a
+               non-finite input): the state is left at the start of the step and the tangent is
+               elastic, so the caller can cut the step
+    apex       (N,) bool, with ``tension_cutoff``: the point has opened, its stress is at the apex
+               of the cone (p' = 0, q = 0) and the strain went to the cut-off's plastic strain
     iterations (N,) int, local Newton iterations (0 for elastic points)
     dgamma     (N,) plastic deviatoric strain increment [-]
     dilatancy  (N,) D at the end of the step (> 0 contracts) [-]
@@ -245,6 +253,7 @@ class ReturnInfo(NamedTuple):
 
     plastic: np.ndarray
     failed: np.ndarray
+    apex: np.ndarray
     iterations: np.ndarray
     dgamma: np.ndarray
     dilatancy: np.ndarray
@@ -371,7 +380,8 @@ def step_moduli(state: MaterialState, par: CriticalStateParameters, ops: MathOps
     return K, G, k_p, M_p, M_pt
 
 
-def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops: MathOps = NUMPY):
+def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops: MathOps = NUMPY,
+                  tension_cutoff: bool = False):
     """Backward-Euler return mapping for a total-strain increment d_eps (N, 6) [-].
 
     Tension-positive Mandel tensors. ``ops`` is passed to the scalar laws; the local Newton is
@@ -381,6 +391,13 @@ def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops
     deviatoric strain increment, D > 0 contracts); radial return q = q_tr - 3G dgamma,
     p' = p'_tr - K D dgamma. Elastic steps are exact: sigma = sigma_n + C : d_eps.
     Failed points (see :class:`ReturnInfo`) keep the start-of-step state.
+
+    ``tension_cutoff``: a point with no admissible return on the cone (the trial stress pulled
+    through p' = 0, or a contraction that drives p' to 0 before q reaches H p') returns to the
+    apex instead of failing: sigma' = 0, the whole rest of the increment plastic,
+    d eps_p = d eps + C^-1 sigma_n, eps_dp unchanged (opening is not shearing), the tangent
+    APEX_STIFFNESS_FRACTION C. A cohesionless skeleton that is pulled apart loses contact; it
+    carries load again when it is pressed back (theory section 8, tension cut-off).
     """
     d_eps = np.asarray(d_eps, dtype=float)
     K, G, k_p, M_p, M_pt = step_moduli(state, par, ops)
@@ -415,8 +432,20 @@ def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops
         failed[idx] = ~ok
     # a cohesionless skeleton cannot carry p' <= 0, elastic or not
     failed |= ~(invariants(sigma)[0] > 0.0)
+    apex = np.zeros(n_pts, dtype=bool)
+    if tension_cutoff and failed.any():
+        apex = failed & np.isfinite(d_eps).all(axis=1) & np.isfinite(state.sigma).all(axis=1)
+        failed &= ~apex
+        sigma[apex] = 0.0
+        tangent[apex] = APEX_STIFFNESS_FRACTION * elastic_stiffness(K[apex], G[apex])
+        dgamma[apex], D_end[apex], plastic[apex] = 0.0, 0.0, False
 
     d_eps_p = dgamma[:, None] * (n_tr - (D_end / 3.0)[:, None] * IDENTITY)
+    if apex.any():
+        # sigma_n + C (d eps - d eps_p) = 0, with C^-1 s = tr(s)/(9K) I + dev(s)/(2G)
+        s_n = state.sigma[apex]
+        d_eps_p[apex] = (d_eps[apex] + (trace(s_n) / (9.0 * K[apex]))[:, None] * IDENTITY
+                         + deviator(s_n) / (2.0 * G[apex])[:, None])
     d_eps_v = -trace(d_eps)
     new_state = MaterialState(
         sigma=sigma,
@@ -433,7 +462,7 @@ def stress_update(state: MaterialState, d_eps, par: CriticalStateParameters, ops
         tangent[keep] = elastic_stiffness(K[keep], G[keep])
         dgamma[keep], D_end[keep] = 0.0, 0.0
     info = ReturnInfo(
-        plastic=plastic & ~failed, failed=failed, iterations=iterations,
+        plastic=plastic & ~failed, failed=failed, apex=apex, iterations=iterations,
         dgamma=dgamma, dilatancy=D_end, M_p=M_p, M_pt=M_pt,
     )
     return new_state, tangent, info
@@ -445,13 +474,15 @@ def shifted(state: MaterialState, attraction) -> MaterialState:
     return state._replace(sigma=state.sigma - np.asarray(attraction, dtype=float)[..., None] * IDENTITY)
 
 
-def stress_update_with_attraction(state: MaterialState, d_eps, par: CriticalStateParameters):
+def stress_update_with_attraction(state: MaterialState, d_eps, par: CriticalStateParameters,
+                                  tension_cutoff: bool = False):
     """:func:`stress_update` in the stress space shifted by the set's attraction a: the skeleton
     has the stiffness and strength of p' + a, so it carries p' down to -a (an apparent cohesion
-    a tan phi_c) instead of failing at p' = 0 (theory section 8). a = 0 is stress_update."""
+    a tan phi_c) instead of failing at p' = 0 (theory section 8); the tension cut-off's apex is
+    then at p' = -a. a = 0 is stress_update."""
     if not par.attraction:
-        return stress_update(state, d_eps, par)
-    new, tangent, info = stress_update(shifted(state, par.attraction), d_eps, par)
+        return stress_update(state, d_eps, par, tension_cutoff=tension_cutoff)
+    new, tangent, info = stress_update(shifted(state, par.attraction), d_eps, par, tension_cutoff=tension_cutoff)
     return shifted(new, -par.attraction), tangent, info
 
 

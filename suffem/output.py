@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +27,28 @@ def write_long_csv(path: str | Path, columns: dict, sample_labels: list[str]) ->
 def write_json(path: str | Path, data: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    path.write_text(json_text(data))
     return path
 
 
+def json_text(data) -> str:
+    """Strict JSON (RFC 8259) of ``data``, numpy values included: a value that is not finite
+    (a quantity not known yet, e.g. the eroded fraction before the first step) is written as
+    null, since NaN and Infinity are not JSON and other readers (jq, JavaScript) refuse them."""
+    return json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n"
+
+
 def _jsonable(value):
+    if isinstance(value, dict):
+        return {key: _jsonable(v) for key, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return _jsonable(value.tolist())
     if isinstance(value, np.generic):
-        return value.item()
+        return _jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -157,6 +157,8 @@ MECHANICS_SCHEMA = {
     "self_weight": Key("bool", default=False, help="body force rho_sat g (needs physics.gravity)"),
     "equilibrate": Key("bool", default=False,
                        help="a nil step at t = 0 that brings the initial stress into equilibrium"),
+    "tension_cutoff": Key("bool", default=False,
+                          help="a point pulled through p' = 0 opens (zero effective stress) instead of failing the step"),
     "initial_stress": {
         "kind": Key("string", default="uniform", choices=("uniform", "geostatic"),
                     help="geostatic: K0 sigma'_v from [stress] (K0, surface_m, surcharge_kPa, p_min_kPa)"),

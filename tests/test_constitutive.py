@@ -161,6 +161,44 @@ def test_impossible_return_is_flagged_not_nan():
     assert np.array_equal(T[0], c.elastic_stiffness(*c.step_moduli(state, par)[:2])[0])
 
 
+def test_the_tension_cutoff_returns_an_impossible_return_to_the_apex():
+    """With tension_cutoff the loose point whose contraction drives p' through 0 (above) returns
+    to the apex: sigma' = 0 exactly, the rest of the increment plastic so that sigma_n + C (d eps
+    - d eps_p) = 0 to round-off, no hardening, e from the total strain, a tangent of
+    APEX_STIFFNESS_FRACTION C; the dense point is untouched (the same state as without)."""
+    par = parameters()
+    state, n_dir = state_on_yield_surface(par, [50e3, 50e3], [0.70, 0.45], [0.0, 0.0],
+                                          np.array([[-1.0, 0.5, 0.5, 0, 0, 0]] * 2))
+    d_eps = 2e-3 * n_dir
+    new, T, info = c.stress_update(state, d_eps, par, tension_cutoff=True)
+    plain, T_plain, _ = c.stress_update(state, d_eps, par)
+    assert info.apex.tolist() == [True, False] and not info.failed.any() and not info.plastic[0]
+    assert np.array_equal(new.sigma[0], np.zeros(6)) and new.eps_dp[0] == state.eps_dp[0]
+    K, G = c.step_moduli(state, par)[:2]
+    C = c.elastic_stiffness(K, G)
+    d_eps_p = new.eps_p[0] - state.eps_p[0]
+    assert np.abs(state.sigma[0] + C[0] @ (d_eps[0] - d_eps_p)).max() < 1e-9 * np.abs(state.sigma[0]).max()
+    assert new.e[0] == pytest.approx(state.e[0] + (1.0 + state.e[0]) * c.trace(d_eps[0]), rel=1e-14)
+    assert np.array_equal(T[0], c.APEX_STIFFNESS_FRACTION * C[0])
+    assert np.array_equal(new.sigma[1], plain.sigma[1]) and np.array_equal(T[1], T_plain[1])
+
+
+def test_an_opened_point_carries_load_again_when_pressed_back():
+    """A stress-free point pulled apart (isotropic extension 1e-5) stays at the apex; pressed
+    back (2e-5 on each axis) it is elastic again at once, at p' = 3 K 2e-5 with the modulus of the
+    floor p' = 1e-3 p_at and the opened void ratio: the opening is plastic strain, the cut-off
+    keeps no memory of a gap to close (as the cut-offs of PLAXIS and FLAC)."""
+    par = parameters()
+    free = c.isotropic_state(np.zeros(1), np.full(1, 0.5), np.full(1, 0.35))._replace(sigma=np.zeros((1, 6)))
+    opened, _, info = c.stress_update(free, 1e-5 * c.IDENTITY[None, :], par, tension_cutoff=True)
+    assert info.apex[0] and np.array_equal(opened.sigma, np.zeros((1, 6)))
+    pressed, _, info = c.stress_update(opened, -2e-5 * c.IDENTITY[None, :], par, tension_cutoff=True)
+    assert opened.e[0] == pytest.approx(0.5 + 1.5 * 3e-5, rel=1e-12)
+    K = c.bulk_modulus(opened.e[0], 0.0, par)
+    assert not info.apex[0] and not info.failed[0]
+    assert c.invariants(pressed.sigma)[0][0] == pytest.approx(3.0 * K * 2e-5, rel=1e-12)
+
+
 def test_an_attraction_is_the_model_at_p_plus_a_and_carries_a_little_tension():
     """With an attraction a the update of sigma' is the update of sigma' - a I, shifted back
     (the tangent is the same): the stress-free point p' = 0 has the stiffness of p' = a, and a

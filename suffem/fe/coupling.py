@@ -106,6 +106,7 @@ class MechanicsSetup:
     self_weight: bool = False  # body force rho_sat g, rho_sat = (1 - phi) rho_s + phi rho_bar(c)
     equilibrate: bool = False  # a nil step at t = 0: the initial stress brought into equilibrium
     equilibrate_increments: int = 4  # ... its misfit released in this many shares (halved on failure)
+    tension_cutoff: bool = False  # a point pulled through p' = 0 opens instead of failing (apex return)
     degree: int = 2
     quadrature_degree: int = 2
     solver: str = "auto"  # "lu" (MUMPS) below AUTO_LU_CELLS cells, else "gmres" (AMG, kept preconditioner)
@@ -320,7 +321,8 @@ class SuffusionModel:
                 # is left out of the effective stress (Bishop's chi = 0), theory section 8
                 pore_pressure=self.flow.p if opt.unconfined is None else ufl.max_value(self.flow.p, 0.0),
                 seepage_force=mechanics.seepage_force, solver=solver,
-                body_force=weight, built=self.built, **(mechanics.solver_options or {}))
+                body_force=weight, built=self.built, tension_cutoff=mechanics.tension_cutoff,
+                **(mechanics.solver_options or {}))
             if mechanics.equilibrate:  # with the pore pressure of t = 0
                 self.flow.set_time(0.0)
                 self.flow.solve()

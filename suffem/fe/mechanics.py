@@ -294,6 +294,10 @@ class SkeletonMechanics:
     Newton residual, 1e-10), max_iterations (25). Why these defaults: :meth:`_make_solver`
     and benchmarks/README.md.
 
+    tension_cutoff: a point pulled through p' = 0 (or -attraction) returns to the apex of the cone
+    (zero effective stress: the skeleton has opened) instead of failing the solve
+    (:func:`suffem.constitutive.stress_update`); ``last_info.apex`` marks those points.
+
     built: staged construction (:meth:`build`): a boolean per cell (DG0 order), the cells built
     at the start; the others are not there yet: a linear material GHOST_STIFFNESS times the soil's
     elastic stiffness, no weight, no pore pressure, until they are built. None: all built.
@@ -306,7 +310,9 @@ class SkeletonMechanics:
                  degree: int = 2, quadrature_degree: int = 2, pore_pressure=None, seepage_force: bool = True,
                  body_force=None, solver: str = "lu", rtol: float = 1e-10, max_iterations: int = 25,
                  linear_rtol: float = 1e-6, amg: str = "auto", petsc_options: dict | None = None,
-                 pc_reuse: str = "lagged", krylov_guess: bool = True, built=None):
+                 pc_reuse: str = "lagged", krylov_guess: bool = True, built=None,
+                 tension_cutoff: bool = False):
+        _check_option("tension_cutoff", isinstance(tension_cutoff, (bool, np.bool_)), "True or False", tension_cutoff)
         _check_option("degree", isinstance(degree, (int, np.integer)) and degree >= 1, "an integer >= 1", degree)
         _check_option("quadrature_degree", isinstance(quadrature_degree, (int, np.integer))
                       and quadrature_degree >= 1, "an integer >= 1", quadrature_degree)
@@ -324,6 +330,7 @@ class SkeletonMechanics:
         validate_bcs(domain, bcs)
         self.domain, self.bcs = domain, list(bcs)
         self.rtol, self.max_iterations, self.linear_rtol = float(rtol), int(max_iterations), float(linear_rtol)
+        self.tension_cutoff = bool(tension_cutoff)
         mesh = domain.mesh
         self.mesh, self.comm, self.gdim = mesh, domain.comm, domain.gdim
         self.t = 0.0
@@ -897,6 +904,11 @@ class SkeletonMechanics:
                 report = NewtonReport(False, iterations, residuals,
                                       reason=f"the linear solver failed (PETSc reason {reason})")
                 break
+            # the Dirichlet rows of J du = b are identity rows, solved by GMRES only to its
+            # tolerance: set them exactly, or u misses the values by the linear error and the
+            # lifting hides the residual that mismatch leaves (seen on 2 ranks: GMRES 'converged'
+            # at 0 iterations while the Newton residual stayed above rtol)
+            dolfinx.fem.petsc.set_bc(du, self._bcs, x, -1.0)
             x.copy(self._x_previous)
             step = 1.0
             for cut in range(MAX_BACKTRACKS + 1):
@@ -908,7 +920,8 @@ class SkeletonMechanics:
                 if cut < MAX_BACKTRACKS:
                     step *= 0.5
                     backtracks += 1
-            bcs_met = step == 1.0  # a full correction meets the Dirichlet values
+            # a full correction meets the Dirichlet values; once met, du is 0 there
+            bcs_met = bcs_met or step == 1.0
         for k, v in sec.items():
             self.timings[k] += v
         sec["total"] = time.perf_counter() - tic_all
@@ -1007,7 +1020,8 @@ class SkeletonMechanics:
         mechanical = d_eps if self._eps_softening is None else d_eps - self._eps_softening
         if self._ghost is None:
             state, tangent, info = self._by_zone(
-                lambda par, state, d_eps: stress_update_with_attraction(state, d_eps, par), self._state, mechanical)
+                lambda par, state, d_eps: stress_update_with_attraction(state, d_eps, par, self.tension_cutoff),
+                self._state, mechanical)
         else:
             state, tangent, info = self._staged_update(mechanical)
         # e follows the whole volumetric strain, the softening part included (Eq. 20); not built: kept
@@ -1110,14 +1124,15 @@ class SkeletonMechanics:
         state.sigma[self._ghost] += mechanical[self._ghost] @ self._ghost_stiffness.T
         tangent = np.broadcast_to(self._ghost_stiffness, (self.n_points, MANDEL, MANDEL)).copy()
         n = self.n_points
-        info = ReturnInfo(plastic=np.zeros(n, bool), failed=np.zeros(n, bool), iterations=np.zeros(n, int),
+        info = ReturnInfo(plastic=np.zeros(n, bool), failed=np.zeros(n, bool), apex=np.zeros(n, bool),
+                          iterations=np.zeros(n, int),
                           dgamma=np.zeros(n), dilatancy=np.zeros(n), M_p=np.ones(n), M_pt=np.ones(n))
         for par, pts in self._zones:
             idx = built if pts is None else np.intersect1d(pts, built, assume_unique=True)
             if idx.size == 0:
                 continue
             sub, sub_tangent, sub_info = stress_update_with_attraction(
-                MaterialState(*(f[idx] for f in self._state)), mechanical[idx], par)
+                MaterialState(*(f[idx] for f in self._state)), mechanical[idx], par, self.tension_cutoff)
             for whole, part in zip(state, sub):
                 whole[idx] = part
             tangent[idx] = sub_tangent

@@ -232,7 +232,8 @@ def _mechanics_setup(scene, domain, pset) -> MechanicsSetup:
         initial = np.array([-sigma3, -sigma3, -sigma3, 0.0, 0.0, 0.0])
         initial[domain.gdim - 1] -= q  # the deviator on the vertical axis: y in 2D (plane strain), z in 3D
     return MechanicsSetup(bcs, initial, seepage_force=cfg["seepage_force"], self_weight=cfg["self_weight"],
-                          equilibrate=cfg["equilibrate"], solver=scene["solver"]["mechanics_solver"])
+                          equilibrate=cfg["equilibrate"], tension_cutoff=cfg["tension_cutoff"],
+                          solver=scene["solver"]["mechanics_solver"])
 
 
 def describe_model(model) -> dict:

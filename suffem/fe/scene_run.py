@@ -24,6 +24,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .. import __version__
+from ..output import json_text
 from ..errors import SuffemComputationError, SuffemInputError
 from ..lifecycle import (OutputError, OutputFolder, RunInterrupted, agree, describe_error, everywhere,
                          is_collective, output_failure, signal_name)
@@ -379,7 +380,7 @@ class SceneRun:
         path = self.out / "summary.json"
         temporary = path.with_name(path.name + ".tmp")
         try:
-            temporary.write_text(json.dumps(summary, indent=2, default=float) + "\n")
+            temporary.write_text(json_text(summary))
         except OSError:
             temporary.unlink(missing_ok=True)
             raise

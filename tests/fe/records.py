@@ -60,4 +60,7 @@ def assert_same_fields(a, b, rtol=1e-8):
 
 
 def summary(folder) -> dict:
-    return json.loads((Path(folder) / "summary.json").read_text())
+    """summary.json, read as strict JSON: NaN or Infinity in it (not JSON) fail the test."""
+    def refuse(constant):
+        raise AssertionError(f"summary.json holds {constant}, which is not JSON")
+    return json.loads((Path(folder) / "summary.json").read_text(), parse_constant=refuse)

@@ -197,6 +197,28 @@ def test_iterative_solver_reaches_the_direct_solution(par, amg):
 
 
 @pytest.mark.mpi
+def test_an_inexact_linear_solve_still_meets_the_dirichlet_values_exactly(par):
+    """GMRES solves the identity rows of the Dirichlet dofs only to linear_rtol; Newton sets them
+    exactly, so a loose linear tolerance (1e-2) leaves the top at -1e-3 L t to 1e-14 of it, and the
+    Newton residual, not a lifting of the leftover mismatch, decides convergence (a mismatch of
+    2e-14 m had hidden a residual 100 times the linear tolerance on 2 ranks: 0 GMRES iterations
+    for ever)."""
+    domain = box(L, L, L, 2, 2, 2)
+    bcs = [MechanicsBC("bottom", "fixed"), MechanicsBC("sides", "pressure", SIGMA3),
+           MechanicsBC("top", "displacement", axis=2, value=lambda t: -1e-3 * L * t)]
+    model = SkeletonMechanics(domain, par, bcs, 0.53, FC, ISOTROPIC, solver="gmres", linear_rtol=1e-2)
+    xyz = model.V.tabulate_dof_coordinates()
+    top = np.flatnonzero(np.isclose(xyz[:, 2], L)) * 3 + 2  # the z components at the top
+    for step in (1, 2):
+        model.set_time(step)
+        report = model.solve()
+        assert report.converged and report.residuals[-1] <= model.rtol, report.reason
+        miss = np.abs(model.u.x.array[top] + 1e-3 * L * step).max(initial=0.0)
+        assert miss <= 1e-14 * 1e-3 * L * step  # round-off of the value (2.7e-16 m without)
+        model.commit()
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("amg", ["gamg", "hypre", "lu"])
 def test_lagged_amg_and_krylov_guess_follow_the_direct_solution_step_by_step(par, amg):
     """pc_reuse="lagged" (one AMG set-up kept across Newton iterations and steps) and
@@ -277,6 +299,33 @@ def test_a_step_too_large_is_reported_not_nan_and_a_smaller_one_follows(par):
     assert report.converged
     model.commit()
     assert np.abs(model.stress_state.sigma).max() < 2 * SIGMA3
+
+
+def test_a_block_pulled_apart_opens_at_the_tension_cutoff_and_closes_when_pressed_back(par):
+    """A cube under 50 kPa, laterally confined (rollers), its top lifted by 1 % of its height:
+    the soil cannot follow without tension. Without the cut-off the solve fails (no admissible
+    stress: the corrections are halved until they stop short of it, 25 iterations in vain); with
+    it every point opens to zero effective stress,
+    which is in equilibrium with the rollers, so Newton converges. Pressed back by 2 % the block
+    carries load again: every point is closed and in compression."""
+    bcs = rollers() + [MechanicsBC("z1", "displacement", axis=2, value=lambda t: 1e-2 * L * t)]
+    plain = SkeletonMechanics(cube(L, 2), par, bcs, 0.53, FC, ISOTROPIC)
+    plain.set_time(1.0)
+    report = plain.solve()
+    assert not report.converged and report.backtracks > 0
+    model = SkeletonMechanics(cube(L, 2), par, bcs, 0.53, FC, ISOTROPIC, tension_cutoff=True)
+    model.set_time(1.0)
+    report = model.solve()
+    assert report.converged, report.reason
+    model.commit()
+    assert model.last_info.apex.all() and np.abs(model.stress_state.sigma).max() < 1e-9 * SIGMA3
+    model.set_time(-1.0)
+    report = model.solve()
+    assert report.converged, report.reason
+    model.commit()
+    assert not model.last_info.apex.any()
+    p, _, _ = c.invariants(model.stress_state.sigma)
+    assert p.min() > 0.0
 
 
 # ---------------------------------------------------------------- 3. triaxial compression
