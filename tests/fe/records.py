@@ -30,7 +30,7 @@ def assert_same_rows(a, b, rtol=1e-8):
     column = {name: (np.array([r[name] for r in a]), np.array([r[name] for r in b])) for name in a[0]}
     scale = {name: np.max(np.abs(x)) for name, (x, _) in column.items()}
     for family in ("discharge_", "fines_", "c_"):
-        largest = max(value for name, value in scale.items() if name.startswith(family))
+        largest = max((value for name, value in scale.items() if name.startswith(family)), default=0.0)
         scale.update({name: largest for name in scale if name.startswith(family)})
     for name, (x, y) in column.items():
         if name not in DIAGNOSTICS:
