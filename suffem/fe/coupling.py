@@ -530,7 +530,13 @@ class SuffusionModel:
                 # fixed stress: the flow step predicts the skeleton's volume change from its own
                 # pressure change at constant total stress, d eps_v = dp/K_dr (theory section 8)
                 self.flow.p_iterate.x.array[:] = self.flow.p.x.array
-                self.flow.fixed_stress_coefficient.x.array[:] = 1.0 / self.mechanics.cell_drained_bulk_modulus()
+                coefficient = 1.0 / self.mechanics.cell_drained_bulk_modulus()
+                if self.built is not None:
+                    # a cell not built yet has no pore pressure in the equilibrium, so its volume
+                    # does not answer p: no term (1/K_dr of its 1e-6 ghost stiffness pinned its
+                    # pressure, and a dam's first lift stalled the split at steps of 27 s)
+                    coefficient = np.where(self.built, coefficient, 0.0)
+                self.flow.fixed_stress_coefficient.x.array[:] = coefficient
             # the step's report counts the coupling passes, Krylov iterations and time of every
             # stagger iteration, not of the last one only
             converged, passes, residual, krylov, seconds = self._attempt_flow(dt)

@@ -214,3 +214,20 @@ def test_the_dam_generator_cuts_its_embankment_into_lifts_of_whole_cells():
         levels = np.array([2.0, 4.0, 6.0, 8.0])
         crossing.append(int(np.sum((low[:, None] < levels - 1e-9) & (high[:, None] > levels + 1e-9))))
     assert crossing[0] == 0 and crossing[1] > 10
+
+
+def test_a_cell_not_built_yet_has_no_fixed_stress_term():
+    """The fixed-stress term predicts the skeleton's volume change from the pressure change; a
+    cell not built yet has no pore pressure in the equilibrium, so it gets none (1/K_dr of its
+    1e-6 ghost stiffness had pinned its pressure: a dam's first lift then stalled the split at
+    steps of 27 s; with no term its construction steps at 0.25 d in 4-6 stagger iterations).
+    The column with the seepage force on, after one step of the first lift."""
+    raw = column()
+    raw["mechanics"]["seepage_force"] = True
+    model = model_of(raw)
+    model.run(DURATION / 4, breakpoints=model.construction.times())
+    coefficient = model.flow.fixed_stress_coefficient.x.array
+    built = model.built
+    assert built.any() and not built.all()
+    assert np.all(coefficient[~built] == 0.0)
+    assert np.all(coefficient[built] > 0.0)
