@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import logging
 import sys
 from pathlib import Path
 
@@ -106,9 +107,12 @@ def _check_cost(scene, comm, force: bool, directory=None) -> dict:
     return comm.bcast(estimate, root=0)
 
 
+def _warnings_and_above(record) -> bool:
+    return record.levelno >= logging.WARNING
+
+
 def _run(args) -> int:
     import functools
-    import logging
 
     from mpi4py import MPI
 
@@ -118,9 +122,9 @@ def _run(args) -> int:
     comm = MPI.COMM_WORLD
     prepare_error_agreement()
     # the JIT's INFO lines: setuptools puts the root logger back to INFO at every compilation, so
-    # a level is not enough; a filter on the root logger stays
+    # a level is not enough; a filter on the root logger stays (added once: the same function)
     logging.getLogger().setLevel(logging.WARNING)
-    logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
+    logging.getLogger().addFilter(_warnings_and_above)
     scene = _read_scene_on_every_rank(args.scene, comm)
     _check_cost(scene, comm, force=args.force, directory=args.out)
     if not args.debug:

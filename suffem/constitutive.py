@@ -244,7 +244,8 @@ class ReturnInfo(NamedTuple):
                non-finite input): the state is left at the start of the step and the tangent is
                elastic, so the caller can cut the step
     apex       (N,) bool, with ``tension_cutoff``: the point has opened, its stress is at the apex
-               of the cone (p' = 0, q = 0) and the strain went to the cut-off's plastic strain
+               of the cone (p' = 0, q = 0; p' = -a with an attraction a) and the rest of the
+               strain increment is the cut-off's plastic strain
     iterations (N,) int, local Newton iterations (0 for elastic points)
     dgamma     (N,) plastic deviatoric strain increment [-]
     dilatancy  (N,) D at the end of the step (> 0 contracts) [-]

@@ -24,10 +24,10 @@ import numpy as np
 from mpi4py import MPI
 
 from .. import __version__
-from ..output import json_text
 from ..errors import SuffemComputationError, SuffemInputError
 from ..lifecycle import (OutputError, OutputFolder, RunInterrupted, agree, describe_error, everywhere,
                          is_collective, output_failure, signal_name)
+from ..output import json_text
 from ..scene import schedule_breakpoints
 from .checkpoint import read_checkpoint_fields, read_checkpoint_header, write_checkpoint
 from .output import IntegralsCsv, XdmfSeries, resume_integrals_csv, trim_xdmf

@@ -24,8 +24,8 @@ def assert_same_rows(a, b, rtol=1e-8):
     """Every column of two integrals.csv tables, relative to its scale: the largest value of the
     column, of all discharges for a discharge (a no-flow wall's is round-off), of all fines
     volumes for a fines volume (the fines balance is relative to the fines), of c_max for c_min
-    (the cleanest cell's c is 1e-45 to 1e-32 on the dam, round-off of nothing, which 2 ranks on
-    DOLFINx 0.9 once did not repeat to 1e-8 of itself; its rerun did)."""
+    (the cleanest cell's c is 1e-45 to 1e-32 on the dam: round-off of nothing, which another
+    rank count need not repeat to 1e-8 of itself)."""
     assert [r["t_s"] for r in a] == pytest.approx([r["t_s"] for r in b], rel=1e-12)
     column = {name: (np.array([r[name] for r in a]), np.array([r[name] for r in b])) for name in a[0]}
     scale = {name: np.max(np.abs(x)) for name, (x, _) in column.items()}
