@@ -42,6 +42,8 @@ SCHEMA = {
         "dt_initial": Key("number", default=None, low=0.0, low_open=True, help="default: end / 1000"),
         "dt_max": Key("number", default=None, low=0.0, low_open=True, help="default: end / 20"),
         "dt_min": Key("number", default=None, low=0.0, low_open=True, help="default: 1e-9 end"),
+        "erosion_start": Key("number", default=0.0, low=0.0,
+                             help="erosion begins at this time (e.g. the impoundment after construction)"),
     },
     "stress": {
         "kind": Key("string", default="uniform", choices=STRESS_KINDS),
@@ -243,6 +245,10 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     time["dt_initial_s"] = (time["dt_initial"] or time["end"] / 1000.0) * factor
     time["dt_max_s"] = (time["dt_max"] or time["end"] / 20.0) * factor
     time["dt_min_s"] = (time["dt_min"] or 1e-9 * time["end"]) * factor
+    time["erosion_start_s"] = time["erosion_start"] * factor
+    if time["erosion_start"] >= time["end"]:
+        raise SuffemInputError(f"time.erosion_start: must be below time.end = {time['end']:g} {time['unit']} "
+                               f"(got {time['erosion_start']:g}); for a run without erosion set physics.erosion = false")
     if time["dt_initial_s"] > time["dt_max_s"]:
         raise SuffemInputError(f"time.dt_initial: must be <= time.dt_max "
                                f"({time['dt_max_s'] / factor:g} {time['unit']})")
@@ -414,7 +420,7 @@ def make_schedule(schedule: dict, time: dict):
 def schedule_breakpoints(scene: dict) -> list[float]:
     """Times [s] where a schedule has a kink: the run lands on them."""
     factor = si_factor(scene["time"]["unit"], "time", "time.unit")
-    marks = set()
+    marks = {scene["time"]["erosion_start_s"]} - {0.0}
     for schedule in scene["schedules"].values():
         if schedule["kind"] == "table":
             marks.update(t * factor for t in schedule["times"])

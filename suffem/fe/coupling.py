@@ -73,6 +73,7 @@ class CouplingOptions:
     dt_min: float = 1e-6  # [s]
     dt_max: float = math.inf  # [s]
     max_erosion_increment: float = 0.02  # target max change of m_e per step [-]
+    erosion_start: float = 0.0  # [s]: no erosion before it (a dam built before it is impounded; theory section 8)
     bound_tolerance: float = 1e-10  # allowed round-off outside the bounds of c
     flow_solver: str = "auto"  # "auto" (LU for small 2D meshes, else AMG), "amg" or "lu": see DarcyFlow
     pressure_degree: int = 1
@@ -459,7 +460,7 @@ class SuffusionModel:
 
     # ------------------------------------------------------------ one step
     def _erode(self, dt: float):
-        """Cell-wise erosion over dt from the committed state, with the current |q_w|."""
+        """m_e after dt per cell: erosion from the committed state with the current |q_w|, p' and eta."""
         m_old = self.m_e_committed
         phi, fc = self.phi.x.array, self.fc.x.array
         m_new = m_old.copy()
@@ -473,16 +474,25 @@ class SuffusionModel:
             m_new[cells] = advance_mass_loss(m_old[cells], rates, dt)
         if self.built is not None:  # what is not built yet does not erode
             m_new = np.where(self.built, m_new, m_old)
+        if self.t < self.options.erosion_start * (1.0 - 1e-12):
+            m_new = m_old.copy()
         if self.options.unconfined is not None:
             # erosion where the soil is saturated, faded out with k_r across the capillary
             # transition: an on/off switch at h_p = 0 lets a cell flip between coupling
             # iterations as the free surface moves by round-off, and the iteration never settles
             m_new = m_old + self.flow.saturation_weight() * (m_new - m_old)
-        # per unit initial volume: coarse and fines solids over the current volume J
-        # (J = 1 without mechanics)
-        fines = self.fines0 * (1.0 - m_new)
+        return m_new
+
+    def _set_mass_loss(self, m_e: np.ndarray, dt: float) -> None:
+        """phi, fc, the pore volume and the step's n_hat from the eroded fraction m_e, counted per
+        unit initial volume: coarse and fines solids over the current volume J (1 without mechanics)."""
+        fines = self.fines0 * (1.0 - m_e)
         J = 1.0 + self.volumetric_strain
-        return m_new, 1.0 - (self.coarse + fines) / J, fines / (self.coarse + fines)
+        self.phi.x.array[:] = 1.0 - (self.coarse + fines) / J
+        self.pore_volume.x.array[:] = self.phi.x.array * J
+        self.fc.x.array[:] = fines / (self.coarse + fines)
+        self.m_e.x.array[:] = m_e
+        self.n_hat.x.array[:] = self.fines0 * (m_e - self.m_e_committed) / dt
 
     def _take_mechanics_state(self) -> None:
         """p', q, eta and the volumetric strain per cell from the mechanics' current solution;
@@ -631,12 +641,7 @@ class SuffusionModel:
             self.speed.interpolate(self._speed_expr)
             timers["flow"] += time.perf_counter() - tic
             tic = time.perf_counter()
-            m_new, phi_new, fc_new = self._erode(dt)
-            self.phi.x.array[:] = phi_new
-            self.pore_volume.x.array[:] = phi_new * (1.0 + self.volumetric_strain)
-            self.fc.x.array[:] = fc_new
-            self.m_e.x.array[:] = m_new
-            self.n_hat.x.array[:] = self.fines0 * (m_new - self.m_e_committed) / dt
+            self._set_mass_loss(self._erode(dt), dt)
             timers["erosion"] += time.perf_counter() - tic
             tic = time.perf_counter()
             if self.transport is not None:
@@ -707,6 +712,9 @@ class SuffusionModel:
         self.m_e_committed = self.m_e.x.array.copy()
         self.fc_committed = self.fc.x.array.copy()
         dt = min(self.dt, dt_limit, opt.dt_max)
+        if 0.0 < opt.erosion_start and abs(self.t - opt.erosion_start) <= 1e-9 * opt.erosion_start:
+            # the steps grew while nothing eroded; the erosion starts from the first step again
+            dt = min(dt, opt.dt_initial)
         rejections = 0
         while True:
             converged, iterations, residual, linear, timers, stagger, stagger_residual, newton = self._attempt(dt)

@@ -152,7 +152,7 @@ def build_model(scene: dict, domain, equilibrate: bool = True) -> SuffusionModel
     options = CouplingOptions(
         transport=physics["transport"], scheme=solver["transport_scheme"], dispersion=solver["dispersion_m2_s"],
         gravity=physics["gravity"], iterate=solver["coupling"] == "iterated", coupling_tol=solver["coupling_tol"],
-        dt_initial=t["dt_initial_s"], dt_min=t["dt_min_s"], dt_max=t["dt_max_s"],
+        dt_initial=t["dt_initial_s"], dt_min=t["dt_min_s"], dt_max=t["dt_max_s"], erosion_start=t["erosion_start_s"],
         max_erosion_increment=solver["max_erosion_increment"], pressure_degree=solver["pressure_degree"],
         stagger=solver["stagger"] == "iterated", stagger_tol=solver["stagger_tol"], unconfined=unconfined,
         max_stagger_iterations=solver["max_stagger_iterations"], split=solver["split"],

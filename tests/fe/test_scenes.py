@@ -8,7 +8,7 @@ from suffem.cli import main
 from suffem.errors import SuffemInputError
 from suffem.fe.scene_model import build_model, build_scene_domain, describe_model
 from suffem.fe.scene_run import run_scene
-from suffem.scene import validate_scene
+from suffem.scene import schedule_breakpoints, validate_scene
 
 from scene_tables import COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
 
@@ -39,6 +39,9 @@ def test_every_shipped_scene_passes_check(path, capsys):
     ({"mesh": {"generator": "levee"}}, r"mesh \(levee\): .*allowed: cylinder, dam, tunnel"),
     ({"initial": {"crest": {"e0": 0.5}}}, r"initial.crest: not a zone of \[materials\]; allowed: core, foundation"),
     ({"solver": {"bound_tolerance": 0.0}}, r"solver.bound_tolerance: must be a number in \(0, 0.5\]"),
+    ({"time": {"unit": "h", "end": 24.0, "erosion_start": 24.0}},
+     r"time.erosion_start: must be below time.end = 24 h \(got 24\)"),
+    ({"time": {"unit": "h", "end": 24.0, "erosion_start": -1.0}}, r"time.erosion_start: must be a number in \[0, inf\]"),
 ])
 def test_bad_scenes_are_refused_with_the_field_named(change, words):
     with pytest.raises(SuffemInputError, match=words):
@@ -105,6 +108,34 @@ def test_dam_steady_flow_balances_and_erosion_follows_the_gradient(tmp_path):
     # suffem plot redraws the history from the CSV
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again.png")]) == 0
     assert (tmp_path / "again.png").stat().st_size > 10_000
+
+
+def eroded_dam(start_h: float, end_h: float):
+    """The coarse dam at a full reservoir, erosion from start_h: (model, [(t, max m_e)] per step)."""
+    scene, model = built(coarse_dam(time={"unit": "h", "end": end_h, "dt_initial": 0.01, "dt_max": 0.5,
+                                          "erosion_start": start_h},
+                                    schedules={"reservoir": {"kind": "constant", "value": 9.0}}))
+    steps = []
+    model.run(scene["time"]["end_s"], on_step=lambda m, r: steps.append((m.t, float(m.m_e.x.array.max()))),
+              breakpoints=schedule_breakpoints(scene))
+    return model, steps
+
+
+def test_erosion_begins_at_its_start_time_from_a_small_step():
+    """time.erosion_start: nothing erodes before it, a step lands on it, and the erosion after it
+    starts again from dt_initial. The reservoir is held full and the flow is quasi-static, so
+    erosion from 1 h to 3 h is the erosion from 0 to 2 h (measured: 1e-13 of max m_e; with the
+    steps of 0.5 h that grew before the start, 18 % off)."""
+    late, steps = eroded_dam(1.0, 3.0)
+    before = [m for t, m in steps if t <= 3600.0 * (1 + 1e-12)]
+    assert before and max(before) == 0.0
+    assert any(abs(t - 3600.0) < 1e-6 for t, _ in steps)
+    first_after = next(t for t, _ in steps if t > 3600.0 * (1 + 1e-12))
+    assert first_after - 3600.0 == pytest.approx(36.0, rel=1e-9)  # dt_initial = 0.01 h
+    early, _ = eroded_dam(0.0, 2.0)
+    scale = early.m_e.x.array.max()
+    assert scale > 1e-3
+    assert np.max(np.abs(late.m_e.x.array - early.m_e.x.array)) < 1e-10 * scale
 
 
 def test_fines_leave_only_where_the_water_leaves():
