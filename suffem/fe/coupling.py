@@ -460,11 +460,12 @@ class SuffusionModel:
 
     # ------------------------------------------------------------ one step
     def _erode(self, dt: float):
-        """m_e after dt per cell: erosion from the committed state with the current |q_w|, p' and eta."""
+        """Cell-wise erosion over dt from the committed state, with the current |q_w|."""
         m_old = self.m_e_committed
         phi, fc = self.phi.x.array, self.fc.x.array
         m_new = m_old.copy()
-        for cells, material, law in self.zones:
+        eroding = self.t >= self.options.erosion_start * (1.0 - 1e-9)  # time.erosion_start
+        for cells, material, law in (self.zones if eroding else []):
             if law is None:
                 continue  # a zone whose fines do not erode
             e = phi[cells] / (1.0 - phi[cells])
@@ -474,25 +475,16 @@ class SuffusionModel:
             m_new[cells] = advance_mass_loss(m_old[cells], rates, dt)
         if self.built is not None:  # what is not built yet does not erode
             m_new = np.where(self.built, m_new, m_old)
-        if self.t < self.options.erosion_start * (1.0 - 1e-12):
-            m_new = m_old.copy()
         if self.options.unconfined is not None:
             # erosion where the soil is saturated, faded out with k_r across the capillary
             # transition: an on/off switch at h_p = 0 lets a cell flip between coupling
             # iterations as the free surface moves by round-off, and the iteration never settles
             m_new = m_old + self.flow.saturation_weight() * (m_new - m_old)
-        return m_new
-
-    def _set_mass_loss(self, m_e: np.ndarray, dt: float) -> None:
-        """phi, fc, the pore volume and the step's n_hat from the eroded fraction m_e, counted per
-        unit initial volume: coarse and fines solids over the current volume J (1 without mechanics)."""
-        fines = self.fines0 * (1.0 - m_e)
+        # per unit initial volume: coarse and fines solids over the current volume J
+        # (J = 1 without mechanics)
+        fines = self.fines0 * (1.0 - m_new)
         J = 1.0 + self.volumetric_strain
-        self.phi.x.array[:] = 1.0 - (self.coarse + fines) / J
-        self.pore_volume.x.array[:] = self.phi.x.array * J
-        self.fc.x.array[:] = fines / (self.coarse + fines)
-        self.m_e.x.array[:] = m_e
-        self.n_hat.x.array[:] = self.fines0 * (m_e - self.m_e_committed) / dt
+        return m_new, 1.0 - (self.coarse + fines) / J, fines / (self.coarse + fines)
 
     def _take_mechanics_state(self) -> None:
         """p', q, eta and the volumetric strain per cell from the mechanics' current solution;
@@ -641,7 +633,12 @@ class SuffusionModel:
             self.speed.interpolate(self._speed_expr)
             timers["flow"] += time.perf_counter() - tic
             tic = time.perf_counter()
-            self._set_mass_loss(self._erode(dt), dt)
+            m_new, phi_new, fc_new = self._erode(dt)
+            self.phi.x.array[:] = phi_new
+            self.pore_volume.x.array[:] = phi_new * (1.0 + self.volumetric_strain)
+            self.fc.x.array[:] = fc_new
+            self.m_e.x.array[:] = m_new
+            self.n_hat.x.array[:] = self.fines0 * (m_new - self.m_e_committed) / dt
             timers["erosion"] += time.perf_counter() - tic
             tic = time.perf_counter()
             if self.transport is not None:

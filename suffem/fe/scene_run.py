@@ -91,7 +91,7 @@ def restart_identity(scene: dict) -> dict:
         if section in ("name", "path", "title", "solver", "output"):
             continue
         if section == "time":
-            value = {"unit": value["unit"]}
+            value = {"unit": value["unit"], "erosion_start": value["erosion_start"]}
         elif section == "materials":
             value = {zone: {k: v for k, v in entry.items() if k != "pset"} for zone, entry in value.items()}
         keep[section] = value
