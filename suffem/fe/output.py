@@ -175,8 +175,13 @@ def read_integrals_csv(path) -> tuple[list[dict], str]:
     """The rows of an integrals.csv as dicts of floats, and a note ('' or what was dropped).
 
     A run killed while writing leaves at most a last row cut short: it is dropped, not read
-    as NaN. Raises ValueError when the file is not an integrals.csv (no t_s column)."""
+    as NaN. An empty file is a run that has not flushed its first row (it opens the file, then
+    writes header and row in one flush): no rows. Raises ValueError when the file is not an
+    integrals.csv (no t_s column)."""
     with Path(path).open(newline="") as handle:
+        if not handle.read(1):
+            return [], "no rows yet (an empty file: the run has written none)"
+        handle.seek(0)
         reader = csv.DictReader(handle)
         if not reader.fieldnames or "t_s" not in reader.fieldnames:
             raise ValueError("no t_s column: not an integrals.csv of suffem run")

@@ -225,3 +225,18 @@ def test_a_row_cut_short_by_a_kill_is_dropped_not_read_as_nan(tmp_path, capsys):
     assert all(math.isfinite(v) for row in table for v in row.values())
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "h.png")]) == 0
     assert "dropped (too few or too many fields" in capsys.readouterr().out
+
+
+def test_an_empty_record_is_a_run_without_rows_not_a_foreign_file(tmp_path, capsys):
+    """A run opens integrals.csv and flushes header and first row together: a reader in
+    between (a test polling it, ``suffem plot``) sees an empty file."""
+    from suffem.cli import main
+
+    (tmp_path / "integrals.csv").write_text("")
+    assert read_integrals_csv(tmp_path / "integrals.csv") == ([], "no rows yet (an empty file: the run has written none)")
+    (tmp_path / "integrals.csv").write_text("time,x\n1,2\n")
+    with pytest.raises(ValueError, match="no t_s column"):
+        read_integrals_csv(tmp_path / "integrals.csv")
+    (tmp_path / "integrals.csv").write_text("")
+    assert main(["plot", str(tmp_path)]) == 2
+    assert "has no complete rows yet" in capsys.readouterr().err
