@@ -532,7 +532,7 @@ class SuffusionModel:
                 # fixed stress: the flow step predicts the skeleton's volume change from its own
                 # pressure change at constant total stress, d eps_v = dp/K_dr (theory section 8)
                 self.flow.p_iterate.x.array[:] = self.flow.p.x.array
-                coefficient = 1.0 / self.mechanics.cell_drained_bulk_modulus()
+                coefficient = self.flow.saturation_weight() / self.mechanics.cell_drained_bulk_modulus()
                 if self.built is not None:
                     # a cell not built yet has no pore pressure in the equilibrium, so its volume
                     # does not answer p: no term (1/K_dr of its 1e-6 ghost stiffness pinned its
@@ -565,7 +565,11 @@ class SuffusionModel:
                 self._why_not = f"the skeleton found no equilibrium ({report.reason})"
                 return False, iterations, residual, linear, timers, stagger, stagger_residual, newton
             self._take_mechanics_state()
-            self.skeleton_source.x.array[:] = -(self.volumetric_strain - self.volumetric_strain_committed) / dt
+            # only the water's share of the volume change drives the flow: 1 where saturated, fading
+            # with k_r above a free surface, where a drying skeleton expels air (theory section 8,
+            # "Unsaturated soil in the equilibrium"; so also the fixed-stress term above)
+            water_share = self.flow.saturation_weight()
+            self.skeleton_source.x.array[:] = -water_share * (self.volumetric_strain - self.volumetric_strain_committed) / dt
             stagger_residual = self._stagger_change(previous)
             previous = (self.p_eff.copy(), self.eta.copy(), self.volumetric_strain.copy())
             if not opt.stagger or stagger_residual < opt.stagger_tol:

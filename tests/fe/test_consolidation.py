@@ -7,6 +7,7 @@ the water it expels balances the discharge, and the degree of consolidation foll
 series solution. The sweep over c_v dt/H^2 with timings is benchmarks/bench_consolidation.py."""
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 from suffem.constitutive import bulk_modulus, shear_modulus
 from suffem.errors import SuffemComputationError
@@ -137,3 +138,50 @@ def test_consolidation_in_dimensionless_time_does_not_depend_on_the_conductivity
         assert model.total_rejections == 0
     assert np.ptp(degrees) < 1e-6
     assert counts[0] == counts[1] == counts[2]
+
+
+def test_a_skeleton_above_the_free_surface_expels_air_not_water():
+    """The column with its water table at mid-height (head -2 m at the drained base, no flow
+    through the top, self-weight, geostatic K0 state) under a load that rises slowly on its top,
+    0 -> 0.5 m of water over 1000 s in steps of 100 s. Only the saturated half's volume change
+    leaves as water: the outflow lies between the compression below the water table (y = -2)
+    and below the top of the capillary transition (y = -1.5), measured 4.0e-5 m2/m against
+    3.6e-5 and 4.9e-5 (the whole column: 1.3e-4), and the dry half stays dry (p_w below -3.8
+    kPa above y = -1.5). Before, the dry half's compression was a water source through k_r =
+    1e-3: the stagger found no step down to dt_min (theory section 8)."""
+    raw = column_scene(HEIGHT, 1e-6, 100.0, 1000.0)
+    raw["physics"].update(gravity=True, unconfined=True)
+    raw["flow"] = {"boundary": {"bottom": {"kind": "head", "value": -2.0}}}
+    raw["schedules"] = {"load": {"kind": "table", "times": [0.0, 1000.0], "values": [0.0, 0.5]}}
+    raw["mechanics"].update(equilibrate=True, self_weight=True, initial_stress={"kind": "geostatic"})
+    raw["mechanics"]["boundary"]["ground_surface"] = {"kind": "water", "schedule": "load"}
+    raw["stress"] = {"kind": "geostatic", "K0": 0.5, "surface_m": 0.0}
+    raw["materials"]["ground"]["overrides"]["mechanics.attraction"] = 5.0
+    scene = validate_scene(raw)
+    model = build_model(scene, build_scene_domain(scene))
+    above = model.flow.V0.tabulate_dof_coordinates()[:, 1] > -1.5
+    outflow, dry = [], []
+
+    def record(m, report):
+        outflow.append(report.dt * m.discharge["bottom"])
+        m.flow._cell_pressure.interpolate(m.flow._cell_pressure_expr)
+        dry.append(m.flow._cell_pressure.x.array[above].max(initial=-np.inf))
+        assert report.stagger_iterations <= 10  # measured 7-9
+
+    model.run(1000.0, on_step=record)
+    assert len(outflow) == 10 and model.total_rejections == 0
+    comm = model.domain.comm
+    assert comm.allreduce(max(dry), op=MPI.MAX) < -3e3
+    u = model.mechanics.u
+    levels = u.function_space.tabulate_dof_coordinates()[:, 1]
+    settled = u.x.array.reshape(-1, 2)[:, 1]
+    owned = np.arange(len(levels)) < u.function_space.dofmap.index_map.size_local
+
+    def volume_change_below(level):  # [m2/m]: the column is 0.5 m wide, its base fixed
+        at = owned & (np.abs(levels - level) < 1e-9)
+        total, count = comm.allreduce(float(settled[at].sum())), comm.allreduce(int(at.sum()))
+        return -0.5 * total / count
+
+    assert volume_change_below(-2.0) < sum(outflow) < volume_change_below(-1.5)
+    assert sum(outflow) < 0.4 * volume_change_below(0.0)
+    assert abs(model.water_balance_error()) < 1e-6
