@@ -188,6 +188,13 @@ def invariants(sigma):
     return -trace(sigma) / 3.0, q, s * scale[..., None]
 
 
+def principal_stresses(sigma):
+    """(sigma_1, sigma_2, sigma_3) of tension-positive Mandel stresses sigma (N, 6), compression
+    positive and sigma_1 >= sigma_2 >= sigma_3, as an (N, 3) array [Pa]. sigma'_3 -> 0 marks
+    where an embankment's core may fracture hydraulically (issue 12)."""
+    return -np.linalg.eigvalsh(from_mandel(sigma))
+
+
 def volumetric_deviatoric_strain(eps):
     """(eps_v, eps_d) of tension-positive Mandel strains: eps_v = -tr (compression positive),
     eps_d = sqrt(2/3 e:e) [-]."""

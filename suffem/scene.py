@@ -94,6 +94,10 @@ SCHEMA = {
                                       help="a checkpoint every this many steps (0: by wall time only)"),
         "checkpoint_every_min": Key("number", default=10.0, low=0.0,
                                     help="a checkpoint every this many minutes of wall time (0: none by time)"),
+        "monitor_groups": Key("string", default="",
+                              help="comma-separated facet groups whose mean displacement is a column (mechanics)"),
+        "monitor_zones": Key("string", default="",
+                             help="comma-separated zones whose least sigma'_3 and arching ratio are columns (mechanics)"),
     },
     # tables of named entries, checked entry by entry below
     "materials": Key("table"),
@@ -259,6 +263,11 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     out = scene["output"]
     out["every_s"] = (out["every"] or time["end"] / 20.0) * factor
     out["directory"] = out["directory"] or f"output/{scene['name']}"
+    for key in ("monitor_groups", "monitor_zones"):
+        out[key] = [name.strip() for name in out[key].split(",") if name.strip()]
+        if out[key] and not physics["mechanics"]:
+            raise SuffemInputError(f"output.{key}: monitors read the skeleton's displacement and stress; "
+                                   "they need physics.mechanics = true")
 
     # ---- materials, initial state, random fields
     if not scene["materials"]:
@@ -285,6 +294,10 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
         for zone in field["zones"]:
             if zone not in zones:
                 raise SuffemInputError(f"random_fields.{name}.zones: {zone!r} is not a zone; allowed: {', '.join(zones)}")
+    for zone in out["monitor_zones"]:
+        if zone not in zones:
+            raise SuffemInputError(f"output.monitor_zones: {zone!r} is not a zone of [materials]; "
+                                   f"allowed: {', '.join(zones)}")
 
     # ---- schedules and boundary conditions
     scene["schedules"] = _entries(scene["schedules"], SCHEDULE_SCHEMA, "schedules")

@@ -208,6 +208,7 @@ class SuffusionModel:
         self.n_owned = self.V0.dofmap.index_map.size_local
         self.cell_volume = domain.cell_volumes(self.V0)
         self.zones = self._zones(pset, materials, erosion_law)
+        self.zone_names = list(materials or [])  # in the order of self.zones
         self.pset = pset = self.zones[0][1].pset
         phys = pset.physical
 
@@ -331,6 +332,7 @@ class SuffusionModel:
                 self.mechanics.equilibrate(mechanics.equilibrate_increments)
             self._take_mechanics_state()
         self.failure = None  # {"time": t [s], "reason": ...} once the soil has failed
+        self.monitors = None  # suffem.fe.monitors.Monitors, see monitor()
         # a collective check called at every coupling pass that raises to abandon the step (a stop
         # signal, suffem.lifecycle.StopSignals.check); the model goes back to the last accepted step
         self.stop_check = None
@@ -436,7 +438,16 @@ class SuffusionModel:
         row["water_balance_error"] = self.water_balance_error()
         if self.mechanics is not None:
             row["settlement_m"], row["heave_m"] = self.vertical_movement()
+        if self.monitors is not None:
+            row.update(self.monitors.values())
         return row
+
+    def monitor(self, groups=(), zones=()) -> None:
+        """Add to every row of integrals() the mean displacement of these facet groups and the
+        least sigma'_3 and arching ratio of these zones (suffem.fe.monitors; needs mechanics)."""
+        from .monitors import Monitors
+
+        self.monitors = Monitors(self, groups, zones) if (groups or zones) else None
 
     def water_balance_error(self) -> float:
         """(outflow through all groups - sources + storage rate) of the last pressure solve, over

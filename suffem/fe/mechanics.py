@@ -1276,8 +1276,13 @@ class SkeletonMechanics:
     def cell_invariants(self):
         """(p', q) per cell [Pa], DG0 order: invariants of the cell-mean stress of the last
         converged solve (the committed stress after commit, restore or a failed solve)."""
-        p, q, _ = invariants(self._cell_mean(self._latest()[0].sigma))
-        return self._to_dg0(p), self._to_dg0(q)
+        p, q, _ = invariants(self.cell_effective_stress())
+        return p, q
+
+    def cell_effective_stress(self) -> np.ndarray:
+        """sigma' per cell (n_cells, 6) [Pa], tension-positive Mandel, DG0 order: the cell mean
+        of the last converged solve (the committed stress after commit, restore or a failed solve)."""
+        return self._to_dg0(self._cell_mean(self._latest()[0].sigma))
 
     def cell_volumetric_strain(self) -> np.ndarray:
         """tr(eps) per cell (tension positive, cell mean, from u = 0 or from when the cell was

@@ -177,8 +177,10 @@ def build_model(scene: dict, domain, equilibrate: bool = True) -> SuffusionModel
     if mechanics is not None and scene["construction"]["lifts"]:
         mechanics.construction = _construction(scene, domain, points, zone_of_cell, names)
     stress = None if mechanics is not None else _stress(scene, domain, pset)
-    return SuffusionModel(domain, single, bcs, stress, options, e0=e0, fc0=fc0, mechanics=mechanics,
-                          materials=materials)
+    model = SuffusionModel(domain, single, bcs, stress, options, e0=e0, fc0=fc0, mechanics=mechanics,
+                           materials=materials)
+    model.monitor(scene["output"]["monitor_groups"], scene["output"]["monitor_zones"])
+    return model
 
 
 def _construction(scene, domain, points, zone_of_cell, names) -> Construction:

@@ -34,7 +34,8 @@ from .output import IntegralsCsv, XdmfSeries, resume_integrals_csv, trim_xdmf
 from .scene_model import build_model, build_scene_domain, describe_model
 
 # what a restart may change in the scene: the rest must be what the checkpoint was written with
-RESTART_MAY_CHANGE = ("title", "time.end", "time.dt_initial", "time.dt_max", "time.dt_min", "solver", "output")
+RESTART_MAY_CHANGE = ("title", "time.end", "time.dt_initial", "time.dt_max", "time.dt_min", "solver",
+                      "output (but its monitors)")
 
 
 class Progress:
@@ -88,9 +89,11 @@ def restart_identity(scene: dict) -> dict:
     (everything but RESTART_MAY_CHANGE), as plain JSON data."""
     keep = {}
     for section, value in scene.items():
-        if section in ("name", "path", "title", "solver", "output"):
+        if section in ("name", "path", "title", "solver"):
             continue
-        if section == "time":
+        if section == "output":  # the monitors are columns of the record the restart continues
+            value = {key: value[key] for key in ("monitor_groups", "monitor_zones")}
+        elif section == "time":
             value = {"unit": value["unit"], "erosion_start": value["erosion_start"]}
         elif section == "materials":
             value = {zone: {k: v for k, v in entry.items() if k != "pset"} for zone, entry in value.items()}

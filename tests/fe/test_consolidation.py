@@ -118,6 +118,27 @@ def test_a_uniform_initial_deviator_is_vertical_in_plane_strain():
     assert model.p_eff.min() == pytest.approx(200e3 / 3.0, rel=1e-6)
 
 
+def test_the_monitors_read_the_column_settlement_and_its_elastic_side_stress(pset):
+    """[output] monitors on the column consolidated under 1 kPa (4 steps of c_v dt/H^2 = 10):
+    the top's mean displacement is the settlement (uniform in 1D: to round-off), and sigma'_3
+    is the side stress, 100 kPa + lambda/(lambda + 2G) of the load (the plane-strain oedometer;
+    measured 1.1e-3 of the increment: the moduli follow p')."""
+    dt = 10.0 * consolidation_time(pset)
+    raw = column_scene(HEIGHT, CONDUCTIVITY, dt, 4 * dt)
+    raw["output"].update(monitor_groups="ground_surface", monitor_zones="ground")
+    scene = validate_scene(raw)
+    model = build_model(scene, build_scene_domain(scene))
+    model.run(4 * dt)
+    row = model.integrals()
+    assert row["u_y_ground_surface_m"] == pytest.approx(-row["settlement_m"], rel=1e-9)
+    assert abs(row["u_x_ground_surface_m"]) < 1e-9 * row["settlement_m"]
+    e, p = pset.physical.e0, 1e3 * SIGMA_KPA
+    K, G = bulk_modulus(e, p, pset.mechanics), shear_modulus(e, p, pset.mechanics)
+    side = LOAD_KPA * (K - 2.0 * G / 3.0) / (K + 4.0 * G / 3.0)
+    assert row["sigma3_min_ground_kPa"] - SIGMA_KPA == pytest.approx(side, rel=2e-3)
+    assert np.isnan(row["arching_ratio_ground"])  # no self-weight: no overburden to compare with
+
+
 @pytest.mark.parametrize("flow_solver", ["lu", "amg"])
 def test_consolidation_in_dimensionless_time_does_not_depend_on_the_conductivity(flow_solver):
     """The column at K = 1e-13, 1e-7 and 1 m/s (a clay to a gravel), each with steps of
@@ -157,8 +178,11 @@ def test_a_skeleton_above_the_free_surface_expels_air_not_water():
     raw["mechanics"]["boundary"]["ground_surface"] = {"kind": "water", "schedule": "load"}
     raw["stress"] = {"kind": "geostatic", "K0": 0.5, "surface_m": 0.0}
     raw["materials"]["ground"]["overrides"]["mechanics.attraction"] = 5.0
+    raw["output"]["monitor_zones"] = "ground"
     scene = validate_scene(raw)
     model = build_model(scene, build_scene_domain(scene))
+    # level ground: its vertical stress is the overburden, then that and the load (see below)
+    assert model.integrals()["arching_ratio_ground"] == pytest.approx(1.0, abs=1e-6)
     above = model.flow.V0.tabulate_dof_coordinates()[:, 1] > -1.5
     outflow, dry = [], []
 
@@ -185,3 +209,8 @@ def test_a_skeleton_above_the_free_surface_expels_air_not_water():
     assert volume_change_below(-2.0) < sum(outflow) < volume_change_below(-1.5)
     assert sum(outflow) < 0.4 * volume_change_below(0.0)
     assert abs(model.water_balance_error()) < 1e-6
+    # the arching ratio's band is the column's lowest fifth, y <= -3.2 m: at a mean depth of
+    # about 3.6 m the 0.5 m of water on the top adds 0.5 rho_f / (3.6 rho_sat) (to 2 %: the band's cells)
+    phys = model.pset.physical
+    rho_sat = (1.0 - phys.phi0) * phys.rho_s + phys.phi0 * phys.rho_f
+    assert model.integrals()["arching_ratio_ground"] - 1.0 == pytest.approx(0.5 * phys.rho_f / (3.6 * rho_sat), rel=2e-2)

@@ -42,10 +42,20 @@ def test_every_shipped_scene_passes_check(path, capsys):
     ({"time": {"unit": "h", "end": 24.0, "erosion_start": 24.0}},
      r"time.erosion_start: must be below time.end = 24 h \(got 24\)"),
     ({"time": {"unit": "h", "end": 24.0, "erosion_start": -1.0}}, r"time.erosion_start: must be a number in \[0, inf\]"),
+    ({"output": {"monitor_groups": "crest"}}, r"output.monitor_groups: .*need physics.mechanics = true"),
 ])
 def test_bad_scenes_are_refused_with_the_field_named(change, words):
     with pytest.raises(SuffemInputError, match=words):
         validate_scene(shipped("dam_core", **change), base=SCENES)
+
+
+def test_monitors_name_zones_of_the_scene_and_groups_of_the_mesh():
+    with pytest.raises(SuffemInputError, match=r"output.monitor_zones: 'core' is not a zone of \[materials\]; "
+                                               r"allowed: layer_1, layer_2"):
+        validate_scene(shipped("loaded_ground", output={"monitor_zones": "core"}), base=SCENES)
+    scene = validate_scene(shipped("loaded_ground", output={"monitor_groups": "crest"}), base=SCENES)
+    with pytest.raises(SuffemInputError, match=r"boundary 'crest': the mesh has no such facet group; allowed: "):
+        build_model(scene, build_scene_domain(scene))
 
 
 def test_groups_and_zones_are_checked_against_the_mesh():
