@@ -92,7 +92,9 @@ def restart_identity(scene: dict) -> dict:
         if section in ("name", "path", "title", "solver"):
             continue
         if section == "output":  # the monitors are columns of the record the restart continues
-            value = {key: value[key] for key in ("monitor_groups", "monitor_zones")}
+            value = {key: value[key] for key in ("monitor_groups", "monitor_zones") if value[key]}
+            if not value:  # none: the identity of a checkpoint written before there were monitors
+                continue
         elif section == "time":
             value = {"unit": value["unit"], "erosion_start": value["erosion_start"]}
         elif section == "materials":

@@ -240,3 +240,17 @@ def test_an_empty_record_is_a_run_without_rows_not_a_foreign_file(tmp_path, caps
     (tmp_path / "integrals.csv").write_text("")
     assert main(["plot", str(tmp_path)]) == 2
     assert "has no complete rows yet" in capsys.readouterr().err
+
+
+def test_a_restart_may_change_the_output_but_not_its_monitors():
+    """The monitors are columns of the record a restart continues; without them the identity
+    is that of a checkpoint written before there were monitors."""
+    from suffem.fe.scene_run import restart_identity
+
+    def identity(**output):
+        return restart_identity(validate_scene(shipped("loaded_ground", output=output), base=SCENES))
+
+    assert "output" not in identity()
+    assert identity(every=0.5, figures=False) == identity()
+    assert identity(monitor_groups="ground_surface")["output"] == {"monitor_groups": ["ground_surface"]}
+    assert identity(monitor_zones="layer_2") != identity(monitor_zones="layer_1")
