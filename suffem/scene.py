@@ -97,7 +97,8 @@ SCHEMA = {
         "monitor_groups": Key("string", default="",
                               help="comma-separated facet groups whose mean displacement is a column (mechanics)"),
         "monitor_zones": Key("string", default="",
-                             help="comma-separated zones whose least sigma'_3 and arching ratio are columns (mechanics)"),
+                             help="comma-separated zones whose least sigma'_3 and arching ratio are columns "
+                                  "(mechanics)"),
     },
     # tables of named entries, checked entry by entry below
     "materials": Key("table"),
@@ -264,7 +265,7 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     out["every_s"] = (out["every"] or time["end"] / 20.0) * factor
     out["directory"] = out["directory"] or f"output/{scene['name']}"
     for key in ("monitor_groups", "monitor_zones"):
-        out[key] = [name.strip() for name in out[key].split(",") if name.strip()]
+        out[key] = _names(out[key])
         if out[key] and not physics["mechanics"]:
             raise SuffemInputError(f"output.{key}: monitors read the skeleton's displacement and stress; "
                                    "they need physics.mechanics = true")
@@ -290,14 +291,8 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
     scene["initial"] = _entries(scene["initial"], INITIAL_SCHEMA, "initial")
     scene["random_fields"] = _entries(scene["random_fields"], RANDOM_SCHEMA, "random_fields")
     for name, field in scene["random_fields"].items():
-        field["zones"] = [z.strip() for z in field["zones"].split(",") if z.strip()] or zones
-        for zone in field["zones"]:
-            if zone not in zones:
-                raise SuffemInputError(f"random_fields.{name}.zones: {zone!r} is not a zone; allowed: {', '.join(zones)}")
-    for zone in out["monitor_zones"]:
-        if zone not in zones:
-            raise SuffemInputError(f"output.monitor_zones: {zone!r} is not a zone of [materials]; "
-                                   f"allowed: {', '.join(zones)}")
+        field["zones"] = _zones_of(f"random_fields.{name}.zones", _names(field["zones"]), zones) or zones
+    _zones_of("output.monitor_zones", out["monitor_zones"], zones)
 
     # ---- schedules and boundary conditions
     scene["schedules"] = _entries(scene["schedules"], SCHEDULE_SCHEMA, "schedules")
@@ -363,14 +358,10 @@ def _check_construction(scene, raw) -> None:
         return
     if not scene["physics"]["mechanics"]:
         raise SuffemInputError("construction: staged construction needs physics.mechanics = true")
-    zones = [z.strip() for z in cfg["zones"].split(",") if z.strip()]
+    zones = _zones_of("construction.zones", _names(cfg["zones"]), list(scene["materials"]))
     if not zones:
         raise SuffemInputError("construction.zones: name the zones built in lifts, e.g. "
                                "\"core, filter, upstream_shell, downstream_shell\"")
-    for zone in zones:
-        if zone not in scene["materials"]:
-            raise SuffemInputError(f"construction.zones: {zone!r} is not a zone of [materials]; allowed: "
-                                   f"{', '.join(scene['materials'])}")
     tops = cfg["lift_tops_m"]
     if not tops:
         raise SuffemInputError("construction.lift_tops_m: give the elevation of each lift's top [m], e.g. [2.0, 4.0]")
@@ -386,6 +377,19 @@ def _check_construction(scene, raw) -> None:
     start, duration = cfg["start"] * factor, cfg["lift_duration"] * factor
     cfg["zones"] = zones
     cfg["lifts"] = [(start + k * duration, duration, top) for k, top in enumerate(tops)]
+
+
+def _names(text) -> list[str]:
+    """The names of a comma-separated list ("core, filter" -> ["core", "filter"])."""
+    return [name.strip() for name in text.split(",") if name.strip()]
+
+
+def _zones_of(where: str, names: list[str], zones: list[str]) -> list[str]:
+    """``names``, each checked to be one of ``zones`` (the scene's [materials])."""
+    for zone in names:
+        if zone not in zones:
+            raise SuffemInputError(f"{where}: {zone!r} is not a zone of [materials]; allowed: {', '.join(zones)}")
+    return names
 
 
 def _check_schedule(name, schedule, time):

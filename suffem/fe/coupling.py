@@ -579,8 +579,8 @@ class SuffusionModel:
             # only the water's share of the volume change drives the flow: 1 where saturated, fading
             # with k_r above a free surface, where a drying skeleton expels air (theory section 8,
             # "Unsaturated soil in the equilibrium"; so also the fixed-stress term above)
-            water_share = self.flow.saturation_weight()
-            self.skeleton_source.x.array[:] = -water_share * (self.volumetric_strain - self.volumetric_strain_committed) / dt
+            increment = self.volumetric_strain - self.volumetric_strain_committed
+            self.skeleton_source.x.array[:] = -self.flow.saturation_weight() * increment / dt
             stagger_residual = self._stagger_change(previous)
             previous = (self.p_eff.copy(), self.eta.copy(), self.volumetric_strain.copy())
             if not opt.stagger or stagger_residual < opt.stagger_tol:

@@ -120,7 +120,7 @@ def test_a_uniform_initial_deviator_is_vertical_in_plane_strain():
 
 def test_the_monitors_read_the_column_settlement_and_its_elastic_side_stress(pset):
     """[output] monitors on the column consolidated under 1 kPa (4 steps of c_v dt/H^2 = 10):
-    the top's mean displacement is the settlement (uniform in 1D: to round-off), and sigma'_3
+    the top's mean displacement is the settlement (uniform in 1D, to the Newton tolerance), and sigma'_3
     is the side stress, 100 kPa + lambda/(lambda + 2G) of the load (the plane-strain oedometer;
     measured 1.1e-3 of the increment: the moduli follow p')."""
     dt = 10.0 * consolidation_time(pset)
@@ -130,7 +130,7 @@ def test_the_monitors_read_the_column_settlement_and_its_elastic_side_stress(pse
     model = build_model(scene, build_scene_domain(scene))
     model.run(4 * dt)
     row = model.integrals()
-    assert row["u_y_ground_surface_m"] == pytest.approx(-row["settlement_m"], rel=1e-9)
+    assert row["u_y_ground_surface_m"] == pytest.approx(-row["settlement_m"], rel=1e-8)  # measured 1e-9
     assert abs(row["u_x_ground_surface_m"]) < 1e-9 * row["settlement_m"]
     e, p = pset.physical.e0, 1e3 * SIGMA_KPA
     K, G = bulk_modulus(e, p, pset.mechanics), shear_modulus(e, p, pset.mechanics)
@@ -181,7 +181,7 @@ def test_a_skeleton_above_the_free_surface_expels_air_not_water():
     raw["output"]["monitor_zones"] = "ground"
     scene = validate_scene(raw)
     model = build_model(scene, build_scene_domain(scene))
-    # level ground: its vertical stress is the overburden, then that and the load (see below)
+    # level ground: its vertical stress is the overburden (measured to 5e-9), then that and the load (below)
     assert model.integrals()["arching_ratio_ground"] == pytest.approx(1.0, abs=1e-6)
     above = model.flow.V0.tabulate_dof_coordinates()[:, 1] > -1.5
     outflow, dry = [], []
@@ -210,7 +210,9 @@ def test_a_skeleton_above_the_free_surface_expels_air_not_water():
     assert sum(outflow) < 0.4 * volume_change_below(0.0)
     assert abs(model.water_balance_error()) < 1e-6
     # the arching ratio's band is the column's lowest fifth, y <= -3.2 m: at a mean depth of
-    # about 3.6 m the 0.5 m of water on the top adds 0.5 rho_f / (3.6 rho_sat) (to 2 %: the band's cells)
+    # about 3.6 m the 0.5 m of water on the top adds 0.5 rho_f / (3.6 rho_sat) (measured 0.0670
+    # against 0.0668: the band's cells are not centred on 3.6 m)
     phys = model.pset.physical
     rho_sat = (1.0 - phys.phi0) * phys.rho_s + phys.phi0 * phys.rho_f
-    assert model.integrals()["arching_ratio_ground"] - 1.0 == pytest.approx(0.5 * phys.rho_f / (3.6 * rho_sat), rel=2e-2)
+    estimate = 0.5 * phys.rho_f / (3.6 * rho_sat)
+    assert model.integrals()["arching_ratio_ground"] - 1.0 == pytest.approx(estimate, rel=1e-2)
