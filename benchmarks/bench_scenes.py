@@ -35,7 +35,8 @@ def run_variant(raw, base, physics, hours, comm):
     reports = model.run(hours * 3600.0, breakpoints=schedule_breakpoints(scene))
     ran = time.perf_counter() - tic
     return {"build_s": built, "run_s": ran, "steps": len(reports),
-            "s_per_step": ran / max(len(reports), 1), "holds": describe_model(model)}
+            "s_per_step": ran / max(len(reports), 1), "rejections": model.total_rejections,
+            "holds": describe_model(model), "integrals": model.integrals()}
 
 
 def main():

@@ -185,3 +185,25 @@ def test_field_scene_demo_writes_what_it_reports(tmp_path):
         assert abs(summary["water_balance_error"]) < 1e-8 and abs(summary["fines_balance_error"]) < 1e-12
     # the leaking lining passes less water, so less erodes (measured 0.595 % against 0.631 %)
     assert summaries["tunnel_leaking"]["eroded_fraction"] < 0.97 * summaries["tunnel_drained"]["eroded_fraction"]
+
+
+def test_the_dam_with_its_mechanics_against_its_k0_estimate(tmp_path):
+    """demos/dam_core_hm.py on the coarse dam (870 cells, 50 s + 10 s): built in lifts,
+    impounded, then held. Its readings are those of its records, and they are the shipped mesh's
+    (5248 cells, theory section 8: crest 79.0 mm down at day 10.5, 66.7 mm when built, 18.0 mm
+    downstream, arching ratio 0.894, 7.9 % less erosion than the K0 estimate); measured on the
+    coarse mesh 78.8, 66.7, 17.7 mm, 0.895 and 8.0 %."""
+    demo = load_demo("dam_core_hm")
+    r = demo.main(coarse=True, out=tmp_path, stream=lambda s: None)
+    record = read_rows(tmp_path / "dam_core_hm" / "integrals.csv")
+    assert r["crest_settlement_mm"] == pytest.approx(-1e3 * float(record[-1]["u_y_crest_m"]), rel=1e-12)
+    for name in ("dam_core_hm", "dam_core_hm_k0"):
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        assert summary["status"] == "completed"
+        assert abs(summary["fines_balance_error"]) < 1e-12 and abs(summary["water_balance_error"]) < 1e-6
+    assert r["crest_settlement_mm"] == pytest.approx(79.0, rel=0.01)
+    assert r["crest_settlement_built_mm"] == pytest.approx(66.7, rel=0.01)
+    assert r["crest_downstream_mm"] == pytest.approx(18.0, rel=0.03)
+    assert r["arching_ratio_core"] == pytest.approx(0.894, rel=0.005)
+    assert r["eroded_difference"] == pytest.approx(-0.079, abs=0.003)
+    assert_png(tmp_path / "dam_core_hm.png")

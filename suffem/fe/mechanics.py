@@ -98,7 +98,8 @@ RIGID_MODE_NAMES = {
 # a Newton solve whose residual fell by less than STALL_REDUCTION over STALL_WINDOW iterations,
 # after STALL_ITERATIONS, restarts its linear solver (fresh AMG hierarchy, no Krylov guesses)
 STALL_ITERATIONS, STALL_WINDOW, STALL_REDUCTION = 6, 3, 0.1
-MAX_BACKTRACKS = 4  # halvings of a Newton correction whose return mapping fails somewhere
+MAX_BACKTRACKS = 4  # halvings of a Newton correction whose return mapping fails or that does not descend
+DESCENT = 1e-4  # a correction of length s must cut the residual by DESCENT s (Armijo)
 GHOST_STIFFNESS = 1e-6  # a cell not built yet (staged construction): of the set's K0, G0 [-]
 PLANE_TOLERANCE = 1e-8  # relative spread of a roller group along its axis (times the domain size)
 
@@ -146,7 +147,8 @@ class NewtonReport:
     seconds        wall time by part: strain, return_mapping (stress update + tangent), scatter,
                    assembly, solve, total [s]
     reason         why it stopped, in words
-    backtracks     corrections halved because the full one made a return mapping fail
+    backtracks     halvings of corrections whose return mapping failed somewhere or that did
+                   not lower the residual
     linear_iterations  Krylov iterations summed over the solve (1 per solve for "lu")
     """
 
@@ -820,10 +822,12 @@ class SkeletonMechanics:
     def solve(self) -> NewtonReport:
         """Newton from the committed state to equilibrium at the current time's loads.
 
-        A correction that makes the return mapping fail somewhere is halved (up to
-        MAX_BACKTRACKS times) before the solve gives up: an overshooting early iterate should not
-        cut the step when the solution itself is admissible. Near the solution full steps are
-        taken, so the convergence stays quadratic.
+        A correction that makes the return mapping fail somewhere, or (once the Dirichlet values
+        are met) does not lower the residual by DESCENT times its length, is halved (up to
+        MAX_BACKTRACKS times): an overshooting early iterate should not cut the step when the
+        solution itself is admissible, and a correction that jumps across the kinks of the
+        return mapping should not undo the last one. Near the solution full steps are taken,
+        so the convergence stays quadratic where the set of plastic points settles.
 
         Linear solves of "gmres" (:meth:`_linear_solve`): the AMG hierarchy is rebuilt per
         ``pc_reuse``; GMRES always solves with the current tangent, so a lagged hierarchy costs
@@ -848,17 +852,14 @@ class SkeletonMechanics:
         iterations = backtracks = linear_iterations = 0
         restarted = self.solver != "gmres"  # only an iterative solve can lag or guess
         state, tangent, info, n_failed = self._return_map(sec)
+        r_free = None  # the residual of the current iterate, once assembled
         while True:
             if n_failed:
                 report = NewtonReport(False, iterations, residuals, n_failed,
                                       reason=f"the return mapping failed at {n_failed} points")
                 break
-            tic = time.perf_counter()
-            self._scatter(state.sigma, tangent)
-            sec["scatter"] += time.perf_counter() - tic
-            tic = time.perf_counter()
-            r_free, scale = self._assemble_residual()
-            sec["assembly"] += time.perf_counter() - tic
+            if r_free is None:
+                r_free, scale = self._residual_at(state, tangent, sec)
             if ref is None:
                 ref = scale if scale > 0.0 else 1.0
             residuals.append(r_free / ref)
@@ -910,13 +911,22 @@ class SkeletonMechanics:
             # at 0 iterations while the Newton residual stayed above rtol)
             dolfinx.fem.petsc.set_bc(du, self._bcs, x, -1.0)
             x.copy(self._x_previous)
-            step = 1.0
+            # with the Dirichlet values met the free residual measures progress: a correction
+            # that does not lower it is halved. Without this, Newton cycled on the kinks of the
+            # return mapping, where hundreds of points at neutral loading flip between elastic
+            # and plastic (the dam's eroding toe: residuals 3e-10, 3e-8, 3e-10, ...; theory
+            # section 8, Newton at neutral loading)
+            r_before, descend, r_free, step = r_free, bcs_met, None, 1.0
             for cut in range(MAX_BACKTRACKS + 1):
                 x.waxpy(-step, du, self._x_previous)
                 self.u.x.scatter_forward()
                 state, tangent, info, n_failed = self._return_map(sec)
                 if not n_failed:
-                    break
+                    if not descend:
+                        break
+                    r_free, scale = self._residual_at(state, tangent, sec)
+                    if r_free <= (1.0 - DESCENT * step) * r_before or r_free <= self.rtol * ref:
+                        break
                 if cut < MAX_BACKTRACKS:
                     step *= 0.5
                     backtracks += 1
@@ -929,6 +939,17 @@ class SkeletonMechanics:
         report.backtracks = backtracks
         report.linear_iterations = linear_iterations
         return report
+
+    def _residual_at(self, state, tangent, sec):
+        """Scatter the points' stress and tangent, then assemble the residual:
+        (||F||_free, force scale), as :meth:`_assemble_residual`."""
+        tic = time.perf_counter()
+        self._scatter(state.sigma, tangent)
+        sec["scatter"] += time.perf_counter() - tic
+        tic = time.perf_counter()
+        residual = self._assemble_residual()
+        sec["assembly"] += time.perf_counter() - tic
+        return residual
 
     def _linear_solve(self, du, k: int, atol: float):
         """Solve J du = b (self.A, self._b) at Newton iteration k: (PETSc reason, Krylov

@@ -11,7 +11,8 @@ def column_scene(height: float, conductivity: float, dt: float, t_end: float, wi
     """A plane-strain column (the `ground` generator, one zone): drained top loaded by LOAD_KPA at
     t = 0+, impervious rigid base, no lateral movement, no gravity (p_w is the excess pressure),
     no erosion; the soil of hk-cdg-lab with the given hydraulic conductivity [m/s] and a plastic
-    modulus k_p = 1e6 (so that its response to 1 kPa on 100 kPa is elastic to 1e-4). Constant
+    modulus k_p = 1e6 (its response to 1 kPa on 100 kPa is then plastic for 6e-4 of the
+    settlement, and its moduli follow p' by 1.2e-3: benchmarks/README.md, OpenGeoSys). Constant
     steps dt [s] to t_end [s]; ``solver`` keys go to [solver]."""
     return {
         "mesh": {"generator": "ground", "parameters": {"width": width, "depth": height, "layer_depths": [],
