@@ -45,7 +45,7 @@ STUDIES = {  # name: (values, label format, panel title)
     "R_d": ((25.0, 50.0, 100.0, 200.0), "R_d = {:g}", "(d) size ratio R_d"),
 }
 
-# The paper's statements (Sec. 4.3, MODEL-NOTES 7), checked on the samples that did not fail.
+# The paper's statements (the text of Sec. 4.3), checked on the samples that did not fail.
 PAPER = {
     "e0": "less loss for denser samples (lower e0)",
     "phi_c": "less loss for higher phi_c",

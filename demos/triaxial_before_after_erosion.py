@@ -112,7 +112,7 @@ def main(out=None, n_steps=N_STEPS, dt=None):
 
 
 def statements(r):
-    """The paper's Sec. 4.4 statements (MODEL-NOTES 7) against the model: (text, model, holds)."""
+    """The paper's Sec. 4.4 statements (its text and Figs. 15-16) against the model: (text, model, holds)."""
     qb, qa = r["peak_before_kPa"], r["peak_after_kPa"]
     change = qa / qb - 1.0
     i15 = {e: k for k, e in enumerate(r["e0"][:4])}

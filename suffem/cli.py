@@ -412,7 +412,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "physics switches, boundary conditions,\nschedules, outputs. See the "
                                    "files in scenes/ for every section; `suffem check SCENE` validates one "
                                    "first.\nWrites fields.xdmf (ParaView), integrals.csv, summary.json, "
-                                   "checkpoint.h5 and PNG figures, as it goes.\n\n" + _EXIT_CODES_TEXT)
+                                   "checkpoint.h5 and PNG figures, as it goes.\n\n"
+                                   "PETSc options go after the scene, each solver's under its prefix, "
+                                   "suffem_flow_, suffem_transport_,\nsuffem_mech_ (e.g. "
+                                   "-suffem_mech_ksp_monitor -log_view); a scene's [solver.petsc.flow] etc. "
+                                   "set them too.\n\n" + _EXIT_CODES_TEXT)
     p.add_argument("scene")
     p.add_argument("--out", help="output directory (default: the scene's output.directory)")
     p.add_argument("--restart", action="store_true",
@@ -453,13 +457,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _is_option(token: str) -> bool:
+    """-ksp_monitor is an option, -1e-8 a value."""
+    try:
+        float(token)
+        return False
+    except ValueError:
+        return token.startswith("-") and not token.startswith("--")
+
+
+def _option_pairs(tokens: list[str]) -> list[tuple[str, str]]:
+    """[(name, value)] of PETSc command-line options, "" for a flag: -a 1 -b -c x."""
+    pairs, k = [], 0
+    while k < len(tokens):
+        value = tokens[k + 1] if k + 1 < len(tokens) and not _is_option(tokens[k + 1]) else ""
+        pairs.append((tokens[k][1:], value))
+        k += 2 if value else 1
+    return pairs
+
+
+def _start_petsc(tokens: list[str]) -> list[str]:
+    """Hand the command line's PETSc options to PETSc as it starts (petsc4py.init), so that
+    -log_view and the solvers' prefixed options (suffem.fe.solvers) reach it. Where PETSc is
+    already running (a test calling main), put them into its database instead; returns the names
+    put there, for the caller to take out again."""
+    import petsc4py
+
+    petsc4py.init([sys.argv[0]] + tokens)
+    from petsc4py import PETSc
+
+    database, added = PETSc.Options(), []
+    for name, value in _option_pairs(tokens):
+        if not database.hasName(name):
+            database.setValue(name, value)
+            added.append(name)
+    return added
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra and not (args.command == "run" and _is_option(extra[0])):
+        parser.error(f"unrecognized arguments: {' '.join(extra)} (PETSc options such as -suffem_mech_ksp_monitor "
+                     f"or -log_view go after `suffem run SCENE`)")
     if args.command is None:
         parser.print_help()
         return 0
+    added = []
     try:
+        added = _start_petsc(extra) if extra else []
         return args.handler(args)
     except BaseException as err:  # noqa: BLE001  (every way out is one line and an exit code)
         if isinstance(err, SystemExit):
@@ -467,6 +513,12 @@ def main(argv=None) -> int:
         from .lifecycle import report_error
 
         return report_error(err, args.command, debug=args.debug)
+    finally:
+        if added:
+            from petsc4py import PETSc
+
+            for name in added:
+                PETSc.Options().delValue(name)
 
 
 if __name__ == "__main__":

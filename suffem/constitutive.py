@@ -1,6 +1,6 @@
 """The exponential critical-state, fines-dependent model (Eqs. 14-19, B1-B8).
 
-Conventions (MODEL-NOTES 1 and 5):
+Conventions (docs/theory.md sections 1 and 4):
 - the laws below take the geotechnical invariants p' > 0 (compression positive)
   and q >= 0, and eta = q/p';
 - all in SI (Pa); e is the void ratio, fc the erodible-fines content.
@@ -111,7 +111,7 @@ def plastic_modulus(G, p, par: CriticalStateParameters):
 
 
 # ---- return mapping ------------------------------------------------------------------------
-# 3D backward-Euler return mapping of the model above (MODEL-NOTES 5), vectorised over N points.
+# 3D backward-Euler return mapping of the model above (docs/theory.md section 4), vectorised over N points.
 #
 # Conventions of this section (they differ from the scalar laws above on purpose):
 # - stress and strain tensors are TENSION POSITIVE, as in the FE layer, in Mandel notation:

@@ -47,7 +47,7 @@ def advance_mass_loss(m_e, rates: ErosionRates, dt, ops: MathOps = NUMPY):
 def mass_loss_ratio(phi, fc, phi0, fc0):
     """m_e = 1 - (1-phi) fc / ((1-phi0) fc0): eroded fraction of the initial fines [-].
 
-    Valid per unit mixture volume when the skeleton does not deform (MODEL-NOTES 4).
+    Valid per unit mixture volume when the skeleton does not deform (docs/theory.md section 2).
     """
     return 1.0 - (1.0 - phi) * fc / ((1.0 - phi0) * fc0)
 
@@ -59,7 +59,7 @@ def logistic_decreasing(x, ops: MathOps = NUMPY):
 
 # ---------------------------------------------------------------- stress-dependent law
 def final_mass_loss(v, p, eta, M_p, par: StressDependentErosionParameters, ops: MathOps = NUMPY):
-    """Eq. 2: m_inf(v, p, eta) [-], with the guards of MODEL-NOTES 4.
+    """Eq. 2: m_inf(v, p, eta) [-], with the guards of docs/theory.md section 2.
 
     m_inf = m0 exp(k1 p/p_ref + k2 (eta/M_p)^c) / (1 + exp(k3 (v - v_fc))),
     p floored at p_min, eta/M_p clipped to [0, 1], m_inf clipped to [0, 1].
@@ -87,7 +87,7 @@ def closed_form_mass_loss(t, v, p, eta, M_p, par: StressDependentErosionParamete
 
 
 class StressDependentErosion:
-    """The CFD-DEM based law of the paper (Eqs. 1, 2, 10, 13 with MODEL-NOTES 4).
+    """The CFD-DEM based law of the paper (Eqs. 1, 2, 10, 13; docs/theory.md section 2).
 
     dm_e/dt = lambda v^a (p/p_ref)^b max(m_inf - m_e, 0)        (10, no re-deposition)
     n_hat   = (1 - phi0) fc0 dm_e/dt                            (13, per mixture volume)

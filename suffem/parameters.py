@@ -42,7 +42,7 @@ class PhysicalParameters:
 
     @property
     def intrinsic_permeability(self) -> float:
-        """k0 = K0 nu_k / g [m2] (MODEL-NOTES section 3)."""
+        """k0 = K0 nu_k / g [m2] (docs/theory.md section 3)."""
         return self.hydraulic_conductivity * self.nu_k / self.gravity
 
 
@@ -205,7 +205,7 @@ RANGES = {
     },
 }
 
-DEFAULT_P_MIN = 1e3  # [Pa]; guards (p/p_ref)^b for b < 0 (MODEL-NOTES 4)
+DEFAULT_P_MIN = 1e3  # [Pa]; guards (p/p_ref)^b for b < 0 (docs/theory.md section 2)
 
 
 # ---------------------------------------------------------------- reading

@@ -1,4 +1,4 @@
-"""Permeability laws k(phi) and the Darcy flux (Eqs. 8-9, MODEL-NOTES 3)."""
+"""Permeability laws k(phi) and the Darcy flux (Eqs. 8-9, docs/theory.md section 3)."""
 from .mathops import NUMPY, MathOps
 
 

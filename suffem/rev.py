@@ -4,7 +4,7 @@ A triaxial sample at constant stress (sigma3, q) is eroded by an upward flow
 driven by a hydraulic-gradient schedule i(t). Per step, with the state at the
 start of the step (an explicit staggering, as in the paper):
 
-1. Darcy flux v = K(phi) i, K from Kozeny-Carman (MODEL-NOTES 3), K0 being the
+1. Darcy flux v = K(phi) i, K from Kozeny-Carman (docs/theory.md section 3), K0 being the
    conductivity of the parameter set's reference state e0;
 2. M_p, M_pt from the critical-state model at the current (e, p', fc);
 3. erosion (Eq. 10) integrated exactly over the step for frozen v, p, eta, M_p:

@@ -19,6 +19,9 @@ from .config import REQUIRED, Key, load_toml, validate
 from .errors import SuffemInputError
 from .units import si_factor
 
+# the blocks whose PETSc solvers a scene may configure (their prefixes: suffem.fe.solvers.PREFIXES)
+PETSC_BLOCKS = ("flow", "transport", "mechanics")
+
 PHYSICS_SWITCHES = ("flow", "erosion", "transport", "mechanics", "gravity", "unconfined")
 FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux", "leakage")
 MECHANICS_BC_KINDS = ("pressure", "water", "fixed", "roller", "displacement")
@@ -82,6 +85,9 @@ SCHEMA = {
         "flow_solver": Key("string", default="auto", choices=("auto", "lu", "amg"),
                            help="auto: LU for 2D meshes up to 50k pressure dofs, else CG + AMG"),
         "mechanics_solver": Key("string", default="auto", choices=("auto", "lu", "gmres")),
+        # PETSc options per block, names without the block's prefix (suffem.fe.solvers)
+        "petsc": {block: Key("table", default={}, help=f"PETSc options of the {block} solve")
+                  for block in PETSC_BLOCKS},
     },
     "output": {
         "directory": Key("string", default="", help="default: output/<scene name>"),
@@ -261,6 +267,8 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
         raise SuffemInputError(f"time.dt_min: must be <= time.dt_initial (got dt_min = {time['dt_min_s'] / factor:g} "
                                f"{time['unit']}, dt_initial = {time['dt_initial_s'] / factor:g} {time['unit']}; "
                                "the defaults are dt_initial = end / 1000, dt_min = 1e-9 end)")
+    for block, options in scene["solver"]["petsc"].items():
+        scene["solver"]["petsc"][block] = _petsc_options(f"solver.petsc.{block}", options)
     out = scene["output"]
     out["every_s"] = (out["every"] or time["end"] / 20.0) * factor
     out["directory"] = out["directory"] or f"output/{scene['name']}"
@@ -377,6 +385,19 @@ def _check_construction(scene, raw) -> None:
     start, duration = cfg["start"] * factor, cfg["lift_duration"] * factor
     cfg["zones"] = zones
     cfg["lifts"] = [(start + k * duration, duration, top) for k, top in enumerate(tops)]
+
+
+def _petsc_options(where: str, options: dict) -> dict:
+    """A scene's PETSc options of one block: names without the leading dash and the block's
+    prefix, values a string (\"\" for a flag such as ksp_monitor), a number or true/false."""
+    for name, value in options.items():
+        if not name or name.startswith("-") or not all(ch.isalnum() or ch == "_" for ch in name):
+            raise SuffemInputError(f"{where}.{name}: not a PETSc option name; give it without the dash "
+                                   f"and the prefix, e.g. ksp_type = \"gmres\"")
+        if isinstance(value, (dict, list)):
+            raise SuffemInputError(f"{where}.{name}: must be a string (\"\" for a flag), a number or true/false "
+                                   f"(got {value!r})")
+    return dict(options)
 
 
 def _names(text) -> list[str]:

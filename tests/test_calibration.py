@@ -24,7 +24,7 @@ from suffem.calibration import (
 from suffem.errors import SuffemInputError
 from suffem.parameters import load_parameter_set
 
-# Table 3 row 1 with k3 = -8.3 (MODEL-NOTES 4), in the reported units (m0 %, k3 per cm/s,
+# Table 3 row 1 with k3 = -8.3 (docs/theory.md section 2), in the reported units (m0 %, k3 per cm/s,
 # v_fc cm/s) and lambda for v in m/s, t in s: the shipped hk-cdg-cfd-dem set.
 TRUTH_M = {"m0": 18.7, "k1": -0.15, "k2": 0.4, "k3": -8.3, "v_fc": 0.8, "c": 1.0}
 TRUTH_R = {"lambda": 178.5, "a": 0.75, "b": 0.2}

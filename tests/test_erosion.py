@@ -96,7 +96,7 @@ def test_guards_keep_values_finite_and_bounded():
 
 
 def test_n_hat_is_per_mixture_volume():
-    """n_hat = (1-phi0) fc0 dm_e/dt, and m_e from the state as in MODEL-NOTES 4."""
+    """n_hat = (1-phi0) fc0 dm_e/dt, and m_e from the state as in docs/theory.md section 2."""
     pset = load_parameter_set("hk-cdg-lab")
     law = make_erosion_law(pset)
     phi0, fc0 = pset.physical.phi0, pset.physical.fc0

@@ -1,4 +1,4 @@
-"""The coupled flow-erosion-transport model and its time loop (MODEL-NOTES 2-4, 6).
+"""The coupled flow-erosion-transport model and its time loop (docs/theory.md sections 2, 3 and 7).
 
 Fields
 - p_w: P1 (suffem.fe.flow); phi, fc, m_e: DG0, one value per cell; c: DG0
@@ -76,6 +76,9 @@ class CouplingOptions:
     erosion_start: float = 0.0  # [s]: no erosion before it (a dam built before it is impounded; theory section 8)
     bound_tolerance: float = 1e-10  # allowed round-off outside the bounds of c
     flow_solver: str = "auto"  # "auto" (LU for small 2D meshes, else AMG), "amg" or "lu": see DarcyFlow
+    # PETSc options per block ("flow", "transport", "mechanics"), over the blocks' defaults and
+    # under the command line's (suffem.fe.solvers); None: the defaults
+    petsc_options: dict | None = None
     pressure_degree: int = 1
     stagger: bool = True  # mechanics on: iterate flow-erosion and mechanics to stagger_tol
     stagger_tol: float = 1e-6  # on the change of p'/max p', eta and the volumetric strain
@@ -201,6 +204,7 @@ class SuffusionModel:
         Per-cell defaults of e0 and fc0 come from each zone's set."""
         self.domain = domain
         self.options = opt = options or CouplingOptions()
+        petsc = opt.petsc_options or {}  # per block: suffem.fe.solvers
         mesh = domain.mesh
         self.V0 = compat.function_space(mesh, "DG", 0)
         self.Vq = compat.function_space(mesh, "DG", 0, (domain.gdim,))
@@ -269,7 +273,8 @@ class SuffusionModel:
                 domain, opt.scheme, self.pore_volume, self.pore_volume_old, self.q_cell, self.n_hat,
                 dispersion=opt.dispersion, c_in=c_in, extra_source=fines_source, stabilise=opt.stabilise,
                 # walls hold the fines back (transport.py); SUPG keeps the whole boundary for now
-                open_groups=[bc.boundary for bc in bcs] if opt.scheme == "upwind" else None)
+                open_groups=[bc.boundary for bc in bcs] if opt.scheme == "upwind" else None,
+                petsc_options=petsc.get("transport"))
             c = self.transport.c
         else:
             self.transport = None
@@ -297,7 +302,7 @@ class SuffusionModel:
                               # without the seepage force the skeleton does not feel p: nothing to split
                               fixed_stress=(mechanics is not None and mechanics.seepage_force
                                             and opt.split == "fixed-stress"),
-                              permeability_factor=permeability_factor)
+                              permeability_factor=permeability_factor, petsc_options=petsc.get("flow"))
         self._permeability_factor = permeability_factor
         self.mechanics = None
         if mechanics is not None:
@@ -316,6 +321,9 @@ class SuffusionModel:
             # the saturated weight follows the erosion: phi and c are the coupling's Functions
             weight = (((1.0 - self.phi) * phys.rho_s + self.phi * self.flow.rho_bar) * self.flow.g_vec
                       if mechanics.self_weight else None)
+            solver_options = dict(mechanics.solver_options or {})
+            solver_options["petsc_options"] = {**(solver_options.get("petsc_options") or {}),
+                                               **petsc.get("mechanics", {})}
             self.mechanics = SkeletonMechanics(
                 domain, par, mechanics.bcs, e0, fc0, mechanics.initial_stress,
                 degree=mechanics.degree, quadrature_degree=mechanics.quadrature_degree,
@@ -324,7 +332,7 @@ class SuffusionModel:
                 pore_pressure=self.flow.p if opt.unconfined is None else ufl.max_value(self.flow.p, 0.0),
                 seepage_force=mechanics.seepage_force, solver=solver,
                 body_force=weight, built=self.built, tension_cutoff=mechanics.tension_cutoff,
-                **(mechanics.solver_options or {}))
+                **solver_options)
             if mechanics.equilibrate:  # with the pore pressure of t = 0
                 self.flow.set_time(0.0)
                 self.flow.solve()

@@ -42,6 +42,7 @@ from . import compat
 from .anderson import AndersonMixing
 from .domain import Domain
 from .petsc_support import has_hypre
+from .solvers import create_ksp
 
 BC_KINDS = ("pressure", "head", "reservoir", "seepage", "flux", "leakage")
 DIRICHLET_KINDS = ("pressure", "head", "reservoir", "seepage")
@@ -135,8 +136,9 @@ class DarcyFlow:
     def __init__(self, domain: Domain, fluid: FluidProperties, phi, c, bcs: list[FlowBC],
                  degree: int = 1, source=None, solver: str = "auto", rtol: float = 1e-12,
                  unconfined: UnconfinedSeepage | None = None, fixed_stress: bool = False,
-                 permeability_factor=None):
-        """fixed_stress: add the fixed-stress term beta/dt (p - p_iterate) of the flow-mechanics
+                 permeability_factor=None, petsc_options: dict | None = None):
+        """petsc_options: PETSc options of the pressure solve, prefix suffem_flow_ (suffem.fe.solvers).
+        fixed_stress: add the fixed-stress term beta/dt (p - p_iterate) of the flow-mechanics
         split (``fixed_stress_coefficient`` beta = b^2/K_dr per cell [1/Pa] and ``p_iterate``, the
         last iterate's pressure, are set by the coupling; theory section 8).
         permeability_factor: a DG0 Function multiplying k (staged construction: what is not built
@@ -267,7 +269,7 @@ class DarcyFlow:
         self.b = dolfinx.fem.petsc.create_vector(self.L)
         self._scaling = self.b.duplicate()  # 1/sqrt|diag A|: the symmetric scaling of each solve
         self._scaled_solution = self.b.duplicate()
-        self.ksp = self._make_solver(solver, rtol)
+        self.ksp = self._make_solver(solver, rtol, petsc_options)
         self._indicators = self._boundary_indicators()
         self.timings = {"assemble": 0.0, "solve": 0.0}  # accumulated wall time [s]
         self.commit()  # the initial state is the first committed one
@@ -330,7 +332,7 @@ class DarcyFlow:
                 self._set_active(k, active)
         return bool(self.domain.comm.allreduce(changed, op=_mpi_lor()))
 
-    def _make_solver(self, solver: str, rtol: float):
+    def _make_solver(self, solver: str, rtol: float, petsc_options=None):
         """"lu", "amg" (CG + BoomerAMG, else GAMG) or "auto": LU for a 2D mesh with at most
         AUTO_LU_DOFS_2D pressure dofs, AMG otherwise (measured on Debian's reference BLAS, one
         rank: LU 3.6 ms against 11 ms at 2.6k dofs, 0.16 s against 0.25 s at 40k, break-even
@@ -341,26 +343,16 @@ class DarcyFlow:
         self.solver = solver
         self._right_scaling = self.b.duplicate()  # the column scaling of each solve (_solve_linear)
         self._residual_work = self.b.duplicate()  # the scaled residual b - A y (_solve_linear)
-        ksp = PETSc.KSP().create(self.domain.comm)
-        ksp.setOperators(self.A)
-        pc = ksp.getPC()
         if solver == "lu":
-            ksp.setType("preonly")
-            pc.setType("lu")
+            defaults = {"ksp_type": "preonly", "pc_type": "lu"}
             if self.domain.comm.size > 1:  # PETSc's own LU is serial
-                pc.setFactorSolverType("mumps")
+                defaults["pc_factor_mat_solver_type"] = "mumps"
         elif solver == "amg":
-            ksp.setType("cg")
-            if has_hypre():
-                pc.setType("hypre")
-                pc.setHYPREType("boomeramg")
-            else:
-                pc.setType("gamg")
-            ksp.setTolerances(rtol=rtol, atol=1e-30, max_it=1000)
+            defaults = {"ksp_type": "cg", "ksp_rtol": rtol, "ksp_atol": 1e-30, "ksp_max_it": 1000}
+            defaults.update({"pc_type": "hypre", "pc_hypre_type": "boomeramg"} if has_hypre() else {"pc_type": "gamg"})
         else:
             raise SuffemInputError(f"flow solver: {solver!r} unknown; allowed: auto, amg, lu")
-        ksp.setFromOptions()
-        return ksp
+        return create_ksp(self.domain.comm, "flow", defaults, petsc_options, operator=self.A)
 
     def _boundary_indicators(self):
         """Per facet group: a vector that is 1 on the group's dofs (each dof in one group only).

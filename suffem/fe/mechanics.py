@@ -1,4 +1,4 @@
-"""Quasi-static small-strain mechanics of the soil skeleton (MODEL-NOTES 5-6, theory.md 4 and 7).
+"""Quasi-static small-strain mechanics of the soil skeleton (docs/theory.md sections 4, 7 and 8).
 
 Equilibrium in Terzaghi effective stress, tension positive: total stress = sigma' - p_w I. With the
 displacement u and a test function v,
@@ -82,6 +82,7 @@ from ..parameters import CriticalStateParameters
 from . import compat
 from .domain import Domain
 from .petsc_support import has_hypre, has_mumps
+from .solvers import create_ksp
 
 BC_KINDS = ("pressure", "traction", "water", "fixed", "roller", "displacement")
 DIRICHLET_KINDS = ("fixed", "roller", "displacement")
@@ -291,8 +292,8 @@ class SkeletonMechanics:
     near-nullspace), pc_reuse "lagged" (default: the AMG hierarchy is kept while it works,
     rebuilt when the iterations grow or a solve fails), "newton" (rebuilt at the first
     iteration of each solve) or "none" (every linear solve), krylov_guess (True: GMRES starts
-    from the previous solve's corrections, least-squares scaled), petsc_options (extra PETSc
-    options under this solver's prefix, e.g. {"pc_gamg_threshold": 0.02}), rtol (relative
+    from the previous solve's corrections, least-squares scaled), petsc_options (PETSc
+    options under the prefix suffem_mech_, e.g. {"pc_gamg_threshold": 0.02}; suffem.fe.solvers), rtol (relative
     Newton residual, 1e-10), max_iterations (25). Why these defaults: :meth:`_make_solver`
     and benchmarks/README.md.
 
@@ -691,28 +692,17 @@ class SkeletonMechanics:
         about 3 GB; see benchmarks/README.md for it with OpenBLAS.
         """
         self.amg = None
-        ksp = PETSc.KSP().create(self.comm)
-        ksp.setOptionsPrefix(f"suffem_mechanics_{id(self)}_")
-        ksp.setOperators(self.A)
-        pc = ksp.getPC()
-        options = PETSc.Options(ksp.getOptionsPrefix())
         if solver == "lu":
-            ksp.setType("preonly")
+            defaults = {"ksp_type": "preonly"}
             if has_mumps():
-                pc.setType("lu")
-                pc.setFactorSolverType("mumps")
-            else:
-                # PETSc's own LU, on a gathered copy (works for any matrix type and rank count)
-                pc.setType("redundant")
-                options["redundant_pc_type"] = "lu"
+                defaults.update(pc_type="lu", pc_factor_mat_solver_type="mumps")
+            else:  # PETSc's own LU, on a gathered copy (works for any matrix type and rank count)
+                defaults.update(pc_type="redundant", redundant_pc_type="lu")
         else:
             # right preconditioning: the tolerance applies to the true residual of J du = b
-            ksp.setType("gmres")
-            ksp.setGMRESRestart(300)
-            ksp.setPCSide(PETSc.PC.Side.RIGHT)
-            ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
-            ksp.setTolerances(rtol=self.linear_rtol, atol=0.0, max_it=5000)
-            ksp.setConvergenceHistory(length=5001, reset=True)  # for the rebuild test of pc_reuse
+            defaults = {"ksp_type": "gmres", "ksp_gmres_restart": 300, "ksp_pc_side": "right",
+                        "ksp_norm_type": "unpreconditioned", "ksp_rtol": self.linear_rtol, "ksp_atol": 0.0,
+                        "ksp_max_it": 5000}
             # DOLFINx (0.5 and later) creates the matrix of the blocked space with block size gdim,
             # so GAMG aggregates nodes and the near-nullspace has gdim components per node
             self._near_nullspace = self._rigid_body_nullspace()
@@ -722,29 +712,19 @@ class SkeletonMechanics:
             self.amg = amg
             if amg == "lu":
                 # a lagged LU factorisation (MUMPS where PETSc has it) of an earlier tangent
-                pc.setType("lu")
-                if has_mumps():
-                    pc.setFactorSolverType("mumps")
+                defaults.update(pc_type="lu", **({"pc_factor_mat_solver_type": "mumps"} if has_mumps() else {}))
             elif amg == "hypre":
                 # BoomerAMG copes with the 2D plastic tangent (nearly isochoric flow, soft in shear)
-                pc.setType("hypre")
-                pc.setHYPREType("boomeramg")
-                options["pc_hypre_boomeramg_strong_threshold"] = 0.7
-                options["pc_hypre_boomeramg_coarsen_type"] = "HMIS"
-                options["pc_hypre_boomeramg_interp_type"] = "ext+i"
+                defaults.update(pc_type="hypre", pc_hypre_type="boomeramg", pc_hypre_boomeramg_strong_threshold=0.7,
+                                pc_hypre_boomeramg_coarsen_type="HMIS", pc_hypre_boomeramg_interp_type="ext+i")
             else:
                 # smoothed aggregation with the rigid-body near-nullspace (set on A above)
-                pc.setType("gamg")
-                options["pc_gamg_type"] = "agg"
-                options["pc_gamg_agg_nsmooths"] = 1
-                options["pc_gamg_threshold"] = 0.05
-                options["mg_levels_ksp_type"] = "chebyshev"
-                options["mg_levels_pc_type"] = "jacobi"
-                options["mg_levels_ksp_chebyshev_esteig_steps"] = 10
-        if petsc_options:
-            for key, value in petsc_options.items():
-                options[key] = value
-        ksp.setFromOptions()
+                defaults.update(pc_type="gamg", pc_gamg_type="agg", pc_gamg_agg_nsmooths=1, pc_gamg_threshold=0.05,
+                                mg_levels_ksp_type="chebyshev", mg_levels_pc_type="jacobi",
+                                mg_levels_ksp_chebyshev_esteig_steps=10)
+        ksp = create_ksp(self.comm, "mechanics", defaults, petsc_options, operator=self.A)
+        if solver != "lu":
+            ksp.setConvergenceHistory(length=5001, reset=True)  # for the rebuild test of pc_reuse
         self.linear_rtol = ksp.getTolerances()[0]  # petsc_options may have set it
         return ksp
 

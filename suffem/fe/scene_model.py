@@ -156,7 +156,7 @@ def build_model(scene: dict, domain, equilibrate: bool = True) -> SuffusionModel
         max_erosion_increment=solver["max_erosion_increment"], pressure_degree=solver["pressure_degree"],
         stagger=solver["stagger"] == "iterated", stagger_tol=solver["stagger_tol"], unconfined=unconfined,
         max_stagger_iterations=solver["max_stagger_iterations"], split=solver["split"],
-        flow_solver=solver["flow_solver"], bound_tolerance=solver["bound_tolerance"],
+        flow_solver=solver["flow_solver"], bound_tolerance=solver["bound_tolerance"], petsc_options=solver["petsc"],
         storage=scene["flow"]["specific_storage_1_m"] / (_fluid_weight(scene)))
     bcs = [FlowBC(group, bc["kind"], _time_function(scene, bc), conductance=bc["conductance_1_s"] or 0.0)
            for group, bc in scene["flow"]["boundary"].items()]

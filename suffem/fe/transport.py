@@ -32,6 +32,7 @@ from petsc4py import PETSc
 from ..errors import SuffemInputError
 from . import compat
 from .domain import Domain
+from .solvers import create_ksp
 
 SCHEMES = ("upwind", "supg")
 
@@ -39,7 +40,7 @@ SCHEMES = ("upwind", "supg")
 class FinesTransport:
     def __init__(self, domain: Domain, scheme: str, phi_new, phi_old, flux, source,
                  dispersion: float = 0.0, c_in=0.0, extra_source=None, stabilise: bool = True,
-                 rtol: float = 1e-13, open_groups=None):
+                 rtol: float = 1e-13, open_groups=None, petsc_options: dict | None = None):
         if scheme not in SCHEMES:
             raise SuffemInputError(f"transport.scheme: {scheme!r} unknown; allowed: {', '.join(SCHEMES)}")
         if not (np.isfinite(dispersion) and dispersion >= 0.0):
@@ -94,11 +95,9 @@ class FinesTransport:
         self.extra_source_form = None if extra_source is None else dolfinx.fem.form(extra_source * dx)
         self.A = dolfinx.fem.petsc.create_matrix(self.a)
         self.b = dolfinx.fem.petsc.create_vector(self.L)
-        self.ksp = PETSc.KSP().create(domain.comm)
-        self.ksp.setOperators(self.A)
-        self.ksp.setType("gmres")
-        self.ksp.setTolerances(rtol=rtol, atol=1e-300, max_it=2000)
-        self.ksp.setFromOptions()
+        # GMRES with PETSc's default preconditioner (ILU(0); block Jacobi with ILU on several ranks)
+        self.ksp = create_ksp(domain.comm, "transport", {"ksp_type": "gmres", "ksp_rtol": rtol, "ksp_atol": 1e-300,
+                                                         "ksp_max_it": 2000}, petsc_options, operator=self.A)
         self.timings = {"assemble": 0.0, "solve": 0.0}  # accumulated wall time [s]
 
     def solve(self, dt: float) -> int:

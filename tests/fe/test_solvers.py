@@ -1,0 +1,118 @@
+"""The solver layer (suffem.fe.solvers): each block's KSP under its prefix, configured by its
+defaults, a scene's [solver.petsc.<block>] table and PETSc's database (the command line), in
+that rising precedence; nothing left in the database after a model is built."""
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from scene_tables import COARSE_GROUND, SCENES, shipped
+from suffem.cli import _option_pairs, main
+from suffem.errors import SuffemInputError
+from suffem.fe.scene_model import build_model, build_scene_domain
+from suffem.fe.solvers import PREFIXES
+from suffem.scene import PETSC_BLOCKS, validate_scene
+
+SOLVER_OPTIONS = {"flow": {"ksp_type": "gmres", "pc_type": "lu"}, "transport": {"pc_type": "jacobi"},
+                  "mechanics": {"ksp_type": "gmres", "pc_type": "lu", "ksp_rtol": 1e-12}}
+
+
+def ground(petsc=None):
+    """The coarse loaded ground (mechanics, erosion, transport), 0.1 h, the given solver options."""
+    raw = shipped("loaded_ground", **{"mesh": {"generator": "ground", "parameters": COARSE_GROUND},
+                                      "time": {"unit": "h", "end": 0.1, "dt_initial": 0.01, "dt_max": 0.05}})
+    if petsc is not None:
+        raw["solver"] = {**raw.get("solver", {}), "petsc": petsc}
+    scene = validate_scene(raw, base=SCENES)
+    return build_model(scene, build_scene_domain(scene, MPI.COMM_WORLD))
+
+
+def suffem_options() -> list:
+    return sorted(name for name in PETSc.Options().getAll() if name.startswith("suffem_"))
+
+
+def solver_types(model) -> dict:
+    return {block: (ksp.getOptionsPrefix(), ksp.getType(), ksp.getPC().getType())
+            for block, ksp in (("flow", model.flow.ksp), ("transport", model.transport.ksp),
+                               ("mechanics", model.mechanics.ksp))}
+
+
+def test_the_scene_has_a_table_for_each_block_of_the_solver_layer():
+    assert PETSC_BLOCKS == tuple(PREFIXES)
+
+
+@pytest.mark.mpi
+def test_each_block_takes_its_scene_options_under_its_prefix_and_leaves_none_behind():
+    default = ground()
+    assert suffem_options() == []
+    transport_pc = "ilu" if MPI.COMM_WORLD.size == 1 else "bjacobi"  # PETSc's default
+    assert solver_types(default) == {"flow": ("suffem_flow_", "preonly", "lu"),
+                                     "transport": ("suffem_transport_", "gmres", transport_pc),
+                                     "mechanics": ("suffem_mech_", "preonly", "lu")}
+    chosen = ground(SOLVER_OPTIONS)
+    assert suffem_options() == []
+    assert solver_types(chosen) == {"flow": ("suffem_flow_", "gmres", "lu"),
+                                    "transport": ("suffem_transport_", "gmres", "jacobi"),
+                                    "mechanics": ("suffem_mech_", "gmres", "lu")}
+    assert chosen.mechanics.linear_rtol == 1e-12
+    # the answer does not depend on how each block solves (to the solvers' tolerances)
+    for model in (default, chosen):
+        model.run(0.1 * 3600.0)
+    a, b = default.integrals(), chosen.integrals()
+    u_a, u_b = default.mechanics.u.x.array, chosen.mechanics.u.x.array
+    p_a, p_b = default.flow.p.x.array, chosen.flow.p.x.array
+    assert np.abs(u_a).max() > 1e-5 and a["eroded_fraction"] > 1e-5  # it heaves and erodes
+    # measured: u 1.1e-13, p 5.7e-16 of their largest values, the eroded fraction equal
+    assert np.abs(u_b - u_a).max() < 1e-9 * np.abs(u_a).max()
+    assert np.abs(p_b - p_a).max() < 1e-10 * np.abs(p_a).max()
+    assert b["eroded_fraction"] == pytest.approx(a["eroded_fraction"], rel=1e-9)
+
+@pytest.mark.mpi
+def test_the_command_line_overrides_the_scene_and_stays_in_the_database():
+    database = PETSc.Options()
+    database.setValue("suffem_flow_ksp_type", "bcgs")  # as petsc4py.init puts -suffem_flow_ksp_type bcgs
+    try:
+        model = ground(SOLVER_OPTIONS)
+        assert model.flow.ksp.getType() == "bcgs" and model.flow.ksp.getPC().getType() == "lu"
+        assert suffem_options() == ["suffem_flow_ksp_type"]
+    finally:
+        database.delValue("suffem_flow_ksp_type")
+
+
+@pytest.mark.parametrize("petsc, words", [
+    ({"pressure": {"ksp_type": "cg"}},
+     r"solver.petsc: unknown key\(s\) \['pressure'\]; allowed: flow, transport, mechanics"),
+    ({"flow": {"-ksp_type": "cg"}}, r"solver.petsc.flow.-ksp_type: not a PETSc option name; give it without the dash"),
+    ({"mechanics": {"ksp_rtol": [1e-8]}}, r"solver.petsc.mechanics.ksp_rtol: must be a string"),
+])
+def test_a_bad_solver_option_is_refused_naming_it(petsc, words):
+    raw = shipped("loaded_ground", **{"solver": {"petsc": petsc}})
+    with pytest.raises(SuffemInputError, match=words):
+        validate_scene(raw, base=SCENES)
+
+
+def test_command_line_options_are_name_value_pairs_or_flags():
+    assert _option_pairs(["-a", "1", "-b", "-c", "-1e-8", "-log_view"]) == [
+        ("a", "1"), ("b", ""), ("c", "-1e-8"), ("log_view", "")]
+
+
+def test_petsc_options_belong_after_the_scene_of_a_run(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["check", str(SCENES / "loaded_ground.toml"), "-suffem_flow_ksp_view"])
+    assert stop.value.code == 2
+    assert "unrecognized arguments: -suffem_flow_ksp_view (PETSc options" in capsys.readouterr().err
+
+
+def test_suffem_run_hands_its_petsc_options_to_the_solvers_and_takes_them_back(tmp_path, capfd):
+    """`suffem run SCENE -suffem_mech_ksp_converged_reason` in-process (PETSc already running):
+    the option reaches the skeleton's KSP (PETSc reports each of its solves) and is gone after."""
+    text = (SCENES / "loaded_ground.toml").read_text()
+    text = text.replace("size = 0.25", "size = 0.5").replace("end = 24.0", "end = 0.05")
+    scene = tmp_path / "ground.toml"
+    scene.write_text(text)
+    code = main(["run", str(scene), "--out", str(tmp_path / "out"), "-suffem_mech_ksp_converged_reason"])
+    out = capfd.readouterr().out
+    assert code == 0
+    solves = out.count("Linear suffem_mech_ solve converged")
+    assert solves >= 5 and "Linear suffem_flow_" not in out
+    assert suffem_options() == []
