@@ -243,6 +243,13 @@ def test_cylinder_keeps_its_groups_and_vertical_mantle():
     assert info == {"facets": {"bottom": 1, "top": 2, "lateral": 3}, "cells": {"sample": 1}, "gdim": 3}
     assert _volumes(xyz, cells["sample"]).sum() == pytest.approx(math.pi * 0.05 ** 2 * 0.1, rel=0.1)
     _assert_each_boundary_facet_in_one_group(cells, facets)
+    # the mantle is extruded: its vertices on the circle, each facet vertical (its normal horizontal),
+    # so the cell pressure pushes only horizontally (theory section 8)
+    lateral = xyz[facets["lateral"]]  # (m, 3 vertices, 3)
+    assert np.abs(np.hypot(lateral[..., 0], lateral[..., 1]) - 0.05).max() < 1e-9
+    normals = np.cross(lateral[:, 1] - lateral[:, 0], lateral[:, 2] - lateral[:, 0])
+    assert np.abs(normals[:, 2]).max() < 1e-9 * np.linalg.norm(normals, axis=1).max()
+    assert np.ptp(lateral[..., 2]) == pytest.approx(0.1, abs=1e-12)
 
 
 # ---------------------------------------------------------------- input checks

@@ -102,16 +102,13 @@ def test_coarse_cylinder_demo_agrees_with_the_rev_to_2_percent(tmp_path):
 
 
 def test_step_report_counts_every_stagger_iteration():
-    """The report sums the coupling passes and times of all stagger iterations (it once kept
-    the last one's only, so a 2-iteration step reported half its mechanics time)."""
+    """The report sums the coupling passes and the Newton iterations of all stagger iterations
+    (it once kept the last one's only, so a 2-iteration step reported half its mechanics work)."""
     schedule = staged_gradient_schedule(MINUTES * 60.0)
     model, _ = eroded_cube(100e3, schedule)
     model.step()
-    before = sum(model.mechanics.timings.values())
+    before = len(model.mechanics.linear_iteration_history)  # one entry per Newton iteration
     report = model.step()
-    solved = sum(model.mechanics.timings.values()) - before
-    assert report.stagger_iterations >= 2
+    assert report.rejections == 0 and report.stagger_iterations >= 2
     assert report.iterations >= report.stagger_iterations  # at least one coupling pass per stagger
-    # the bug reported about half of it; the report also times set_void_ratio_and_fines (a
-    # wide upper bound: wall times jitter on a loaded machine)
-    assert solved <= report.seconds["mechanics"] <= 2.0 * solved + 0.05
+    assert report.newton_iterations == len(model.mechanics.linear_iteration_history) - before
