@@ -24,7 +24,7 @@ PETSC_BLOCKS = ("flow", "transport", "mechanics")
 
 PHYSICS_SWITCHES = ("flow", "erosion", "transport", "mechanics", "gravity", "unconfined")
 FLOW_BC_KINDS = ("head", "pressure", "reservoir", "seepage", "flux", "leakage")
-MECHANICS_BC_KINDS = ("pressure", "water", "fixed", "roller", "displacement")
+MECHANICS_BC_KINDS = ("pressure", "traction", "water", "fixed", "roller", "displacement")  # as fe.mechanics.BC_KINDS
 SCHEDULE_KINDS = ("constant", "table", "staged")
 STRESS_KINDS = ("uniform", "triaxial", "geostatic")
 RANDOM_QUANTITIES = ("e0", "fc0")
@@ -160,6 +160,7 @@ MECHANICS_BC_SCHEMA = {
     "kind": Key("string", choices=MECHANICS_BC_KINDS),
     "value_kPa": Key("number", default=0.0, help="pressure (compression positive)"),
     "value_m": Key("number", default=0.0, help="displacement"),
+    "traction_kPa": Key("numbers", default=None, help="traction: the force per area on the face, one number per axis"),
     "level_m": Key("number", default=None, help="water: the level of the water standing on the face [m]"),
     "schedule": Key("string", default="", help="water: a name in [schedules] for the level (instead of level_m)"),
     "axis": Key("integer", default=None, low=0, high=2, help="roller, displacement: 0, 1 or 2"),
@@ -352,6 +353,10 @@ def validate_scene(raw: dict, name: str = "scene", base: str | Path = ".", path:
             elif bc["schedule"] or bc["level_m"] is not None:
                 raise SuffemInputError(f"mechanics.boundary.{name}: level_m and schedule are for kind 'water' "
                                        f"(this condition is {bc['kind']!r})")
+            if (bc["kind"] == "traction") != (bc["traction_kPa"] is not None):
+                raise SuffemInputError(f"mechanics.boundary.{name}.traction_kPa: " + (
+                    "required for kind 'traction': one number per axis [kPa], e.g. [0.0, -50.0]"
+                    if bc["kind"] == "traction" else f"only for kind 'traction' (this condition is {bc['kind']!r})"))
     elif scene["mechanics"]:
         raise SuffemInputError("mechanics: the scene has a [mechanics] table but physics.mechanics = false")
     _check_construction(scene, raw)

@@ -222,6 +222,11 @@ def _mechanics_setup(scene, domain, pset) -> MechanicsSetup:
             value = 1e3 * bc["value_kPa"]
         elif bc["kind"] == "displacement":
             value = bc["value_m"]
+        elif bc["kind"] == "traction":
+            if len(bc["traction_kPa"]) != domain.gdim:
+                raise SuffemInputError(f"mechanics.boundary.{name}.traction_kPa: one number per axis of the "
+                                       f"{domain.gdim}D mesh (got {bc['traction_kPa']})")
+            value = 1e3 * np.asarray(bc["traction_kPa"], dtype=float)
         elif bc["kind"] == "water":  # the level [m], constant or a schedule's
             value = _time_function(scene, {"schedule": bc["schedule"], "value": bc["level_m"]})
         point = None if bc["point"] is None else tuple(bc["point"])

@@ -10,7 +10,7 @@ from suffem.fe.scene_model import build_model, build_scene_domain, describe_mode
 from suffem.fe.scene_run import run_scene
 from suffem.scene import schedule_breakpoints, validate_scene
 
-from scene_tables import COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
+from scene_tables import COARSE_GROUND, COARSE_TUNNEL, SCENES, SHIPPED, coarse_dam, shipped
 
 def built(raw, comm=MPI.COMM_WORLD):
     scene = validate_scene(raw, base=SCENES)
@@ -56,6 +56,45 @@ def test_monitors_name_zones_of_the_scene_and_groups_of_the_mesh():
     scene = validate_scene(shipped("loaded_ground", output={"monitor_groups": "crest"}), base=SCENES)
     with pytest.raises(SuffemInputError, match=r"boundary 'crest': the mesh has no such facet group; allowed: "):
         build_model(scene, build_scene_domain(scene))
+
+
+def test_a_traction_of_the_scene_loads_as_the_same_pressure():
+    """[mechanics.boundary.X] kind = "traction": the loaded ground's 200 kPa surface pressure given
+    as the traction (0, -200) kPa (the face's normal is +y) moves the ground as the pressure does."""
+    def ground(surface):
+        raw = shipped("loaded_ground", mesh={"generator": "ground", "parameters": COARSE_GROUND},
+                      time={"unit": "h", "end": 0.1, "dt_initial": 0.01, "dt_max": 0.05})
+        raw["mechanics"] = {**raw["mechanics"], "boundary": {**raw["mechanics"]["boundary"], "ground_surface": surface}}
+        model = built(raw)[1]
+        model.run(360.0)
+        return model.mechanics.u.x.array
+    by_pressure = ground({"kind": "pressure", "value_kPa": 200.0})
+    by_traction = ground({"kind": "traction", "traction_kPa": [0.0, -200.0]})
+    assert np.abs(by_pressure).max() > 1e-5
+    assert np.abs(by_traction - by_pressure).max() < 1e-9 * np.abs(by_pressure).max()
+    with pytest.raises(SuffemInputError, match=r"mechanics.boundary.ground_surface.traction_kPa: one number per "
+                                               r"axis of the 2D mesh \(got \[-200.0\]\)"):
+        ground({"kind": "traction", "traction_kPa": -200.0})
+
+
+def test_the_scene_offers_every_boundary_kind_of_the_fe_layer():
+    from suffem.fe import flow, mechanics
+    from suffem.scene import FLOW_BC_KINDS, MECHANICS_BC_KINDS
+
+    assert set(MECHANICS_BC_KINDS) == set(mechanics.BC_KINDS)
+    assert set(FLOW_BC_KINDS) == set(flow.BC_KINDS)
+
+
+@pytest.mark.parametrize("surface, words", [
+    ({"kind": "traction"}, r"ground_surface.traction_kPa: required for kind 'traction': one number per axis"),
+    ({"kind": "pressure", "value_kPa": 1.0, "traction_kPa": [0.0, 1.0]},
+     r"ground_surface.traction_kPa: only for kind 'traction' \(this condition is 'pressure'\)"),
+])
+def test_a_traction_needs_its_vector_and_only_a_traction_has_one(surface, words):
+    raw = shipped("loaded_ground")
+    raw["mechanics"] = {**raw["mechanics"], "boundary": {**raw["mechanics"]["boundary"], "ground_surface": surface}}
+    with pytest.raises(SuffemInputError, match=words):
+        validate_scene(raw, base=SCENES)
 
 
 def test_groups_and_zones_are_checked_against_the_mesh():
