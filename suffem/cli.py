@@ -484,14 +484,9 @@ def _start_petsc(tokens: list[str]) -> list[str]:
     import petsc4py
 
     petsc4py.init([sys.argv[0]] + tokens)
-    from petsc4py import PETSc
+    from .fe.solvers import insert_options
 
-    database, added = PETSc.Options(), []
-    for name, value in _option_pairs(tokens):
-        if not database.hasName(name):
-            database.setValue(name, value)
-            added.append(name)
-    return added
+    return insert_options(dict(_option_pairs(tokens)))
 
 
 def main(argv=None) -> int:
@@ -515,10 +510,9 @@ def main(argv=None) -> int:
         return report_error(err, args.command, debug=args.debug)
     finally:
         if added:
-            from petsc4py import PETSc
+            from .fe.solvers import remove_options
 
-            for name in added:
-                PETSc.Options().delValue(name)
+            remove_options(added)
 
 
 if __name__ == "__main__":

@@ -27,22 +27,33 @@ def option_text(value) -> str:
     return str(value)
 
 
-def configure(solver, prefix: str, options: dict) -> None:
-    """``solver.setFromOptions()`` (a KSP, PC or SNES) with ``options`` under ``prefix``, where
-    the database does not already hold a value; the options are taken out afterwards."""
-    database = PETSc.Options()
-    added = []
+def insert_options(options: dict, prefix: str = "") -> list:
+    """Put ``options`` into PETSc's database under ``prefix`` where it holds no value yet (what
+    the command line or PETSC_OPTIONS gave stays: the user's word wins); the names put in."""
+    database, added = PETSc.Options(), []
     for key, value in options.items():
         name = prefix + key
-        if database.hasName(name):  # the command line or PETSC_OPTIONS: the user's word wins
-            continue
-        database.setValue(name, option_text(value))
-        added.append(name)
+        if not database.hasName(name):
+            database.setValue(name, option_text(value))
+            added.append(name)
+    return added
+
+
+def remove_options(names) -> None:
+    """Take ``names`` (from insert_options) out of PETSc's database again."""
+    database = PETSc.Options()
+    for name in names:
+        database.delValue(name)
+
+
+def configure(solver, prefix: str, options: dict) -> None:
+    """``solver.setFromOptions()`` (a KSP, PC or SNES) with ``options`` under ``prefix`` where
+    the database holds none; they are taken out again afterwards."""
+    added = insert_options(options, prefix)
     try:
         solver.setFromOptions()
     finally:
-        for name in added:
-            database.delValue(name)
+        remove_options(added)
 
 
 def create_ksp(comm, block: str, defaults: dict, options: dict | None = None, operator=None):
