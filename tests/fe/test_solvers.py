@@ -31,6 +31,15 @@ def suffem_options() -> list:
     return sorted(name for name in PETSc.Options().getAll() if name.startswith("suffem_"))
 
 
+def global_measures(function) -> tuple:
+    """(L2 norm, largest magnitude) of a Function's owned dof values over all ranks."""
+    index_map = function.function_space.dofmap.index_map
+    owned = function.x.array[: index_map.size_local * function.function_space.dofmap.index_map_bs]
+    comm = function.function_space.mesh.comm
+    return (np.sqrt(comm.allreduce(float(owned @ owned), op=MPI.SUM)),
+            comm.allreduce(float(np.abs(owned).max(initial=0.0)), op=MPI.MAX))
+
+
 def solver_types(model) -> dict:
     return {block: (ksp.getOptionsPrefix(), ksp.getType(), ksp.getPC().getType())
             for block, ksp in (("flow", model.flow.ksp), ("transport", model.transport.ksp),
@@ -59,12 +68,12 @@ def test_each_block_takes_its_scene_options_under_its_prefix_and_leaves_none_beh
     for model in (default, chosen):
         model.run(0.1 * 3600.0)
     a, b = default.integrals(), chosen.integrals()
-    u_a, u_b = default.mechanics.u.x.array, chosen.mechanics.u.x.array
-    p_a, p_b = default.flow.p.x.array, chosen.flow.p.x.array
-    assert np.abs(u_a).max() > 1e-5 and a["eroded_fraction"] > 1e-5  # it heaves and erodes
-    # measured: u 1.1e-13, p 5.7e-16 of their largest values, the eroded fraction equal
-    assert np.abs(u_b - u_a).max() < 1e-9 * np.abs(u_a).max()
-    assert np.abs(p_b - p_a).max() < 1e-10 * np.abs(p_a).max()
+    # two builds may be partitioned differently on several ranks: compare global measures
+    u_a, u_b = (global_measures(model.mechanics.u) for model in (default, chosen))
+    p_a, p_b = (global_measures(model.flow.p) for model in (default, chosen))
+    assert u_a[1] > 1e-5 and a["eroded_fraction"] > 1e-5  # it heaves and erodes
+    # measured serially: u 1.1e-13, p 5.7e-16 of their largest values pointwise, the eroded fraction equal
+    assert u_b == pytest.approx(u_a, rel=1e-9) and p_b == pytest.approx(p_a, rel=1e-10)
     assert b["eroded_fraction"] == pytest.approx(a["eroded_fraction"], rel=1e-9)
 
 @pytest.mark.mpi
