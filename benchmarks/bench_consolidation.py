@@ -33,9 +33,11 @@ SPLITS = {"fixed-stress + Anderson": {}, "fixed-stress": {"stagger_acceleration"
           "drained": {"split": "drained"}}
 
 
-def run(factor, steps, size, options):
-    scene = validate_scene(column_scene(HEIGHT, CONDUCTIVITY, 1.0, 1.0, size=size,
-                                        **{k: v for k, v in options.items() if k != "stagger_acceleration"}))
+def run(factor, steps, size, options, soil=None):
+    raw = column_scene(HEIGHT, CONDUCTIVITY, 1.0, 1.0, size=size,
+                       **{k: v for k, v in options.items() if k != "stagger_acceleration"})
+    raw["materials"]["ground"]["overrides"].update(soil or {})  # e.g. a linear-elastic column
+    scene = validate_scene(raw)
     model = build_model(scene, build_scene_domain(scene))
     if "stagger_acceleration" in options:
         model.options.stagger_acceleration = options["stagger_acceleration"]

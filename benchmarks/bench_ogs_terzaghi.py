@@ -53,7 +53,6 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
-from unittest import mock  # noqa: E402
 
 import meshio  # noqa: E402
 import numpy as np  # noqa: E402
@@ -61,7 +60,6 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import bench_consolidation  # noqa: E402 (puts tests/fe on the path)
 from bench_consolidation import CONDUCTIVITY, HEIGHT, run as run_suffem  # noqa: E402
 from consolidation import LOAD_KPA, SIGMA_KPA, column_scene, terzaghi_degree  # noqa: E402
 from results_json import write_results  # noqa: E402
@@ -97,17 +95,6 @@ def suffem_column(size: float) -> dict:
             "width": scene["mesh"]["parameters"]["width"], "K": K, "G": G, "M": M,
             "c_v": CONDUCTIVITY * M / (phys.rho_f * phys.gravity), "permeability": phys.intrinsic_permeability,
             "viscosity": phys.rho_f * phys.nu_k, "rho_f": phys.rho_f, "linear_overrides": linear}
-
-
-def run_suffem_linear(factor: float, steps: int, size: float, overrides: dict) -> dict:
-    """bench_consolidation.run on the column with ``overrides`` added to its soil."""
-    def scene(*args, **kwargs):
-        scene = column_scene(*args, **kwargs)
-        scene["materials"]["ground"]["overrides"].update(overrides)
-        return scene
-
-    with mock.patch.object(bench_consolidation, "column_scene", scene):
-        return run_suffem(factor, steps, size, {})
 
 
 # ---------------------------------------------------------------- OpenGeoSys input
@@ -386,7 +373,7 @@ def main():
             rows = {"ogs monolithic": run_ogs(ogs, column, "monolithic", factor, args.steps, meshes),
                     "suffem": run_suffem(factor, args.steps, args.size, {}),
                     "ogs staggered": run_ogs(ogs, column, "staggered", factor, args.steps, meshes),
-                    "suffem linear": run_suffem_linear(factor, args.steps, args.size, column["linear_overrides"])}
+                    "suffem linear": run_suffem(factor, args.steps, args.size, {}, soil=column["linear_overrides"])}
             reference = rows["ogs monolithic"].get("degree", np.nan)
             for name, label in (("suffem", "suffem (fixed stress + AA)"), ("suffem linear", "suffem, linear elastic"),
                                 ("ogs monolithic", "OGS monolithic (Newton its)"), ("ogs staggered", "OGS staggered")):

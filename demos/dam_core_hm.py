@@ -154,15 +154,16 @@ def main(coarse=False, out=Path(__file__).parent / "output", figure_path=None, c
     """Run both scenes, print the readings and draw the figure; returns the readings."""
     out = Path(out)
     summaries = run_both(coarse, out, comm, stream)
-    t_built = scene_tables(coarse)[NAME]["time"]["erosion_start"] * DAY  # the scene's unit is the day
-    readings = engineer_readings(read_record(out / NAME), summaries[NAME], summaries[f"{NAME}_k0"], t_built)
-    if comm.rank == 0:
+    readings = None
+    if comm.rank == 0:  # the records are rank 0's files
+        t_built = scene_tables(coarse)[NAME]["time"]["erosion_start"] * DAY  # the scene's unit is the day
+        readings = engineer_readings(read_record(out / NAME), summaries[NAME], summaries[f"{NAME}_k0"], t_built)
         path = figure(out, Path(figure_path) if figure_path else out / f"{NAME}.png")
         width = max(len(key) for key in readings)
         for key, value in readings.items():
             stream(f"{key:{width}s} {value:.4g}")
         stream(f"wrote {path}")
-    return readings
+    return comm.bcast(readings, root=0)
 
 
 if __name__ == "__main__":

@@ -396,7 +396,7 @@ def _petsc_options(where: str, options: dict) -> dict:
     """A scene's PETSc options of one block: names without the leading dash and the block's
     prefix, values a string (\"\" for a flag such as ksp_monitor), a number or true/false."""
     for name, value in options.items():
-        if not name or name.startswith("-") or not all(ch.isalnum() or ch == "_" for ch in name):
+        if not name or not all(ch.isalnum() or ch == "_" for ch in name):  # "-ksp_type" included
             raise SuffemInputError(f"{where}.{name}: not a PETSc option name; give it without the dash "
                                    f"and the prefix, e.g. ksp_type = \"gmres\"")
         if isinstance(value, (dict, list)):
